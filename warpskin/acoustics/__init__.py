@@ -1,0 +1,1 @@
+"""Airway acoustics: area functions from meshes and a source-filter speech synthesizer."""

@@ -1,0 +1,1 @@
+"""Benchmarks run by ``warpskin bench FAMILY``; one module per kernel family."""

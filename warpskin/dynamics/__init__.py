@@ -1,0 +1,1 @@
+"""Dynamics: rigid bodies, joints, FEM, muscles, attachments and the implicit solver."""

@@ -1,0 +1,1 @@
+"""File input and output: mesh readers, USD writer, atomic file writes."""

@@ -1,0 +1,1 @@
+"""Skinning API: skin meshes driven by rigid frames, FEM nodes and elements."""

@@ -1,0 +1,1 @@
+"""SPH liquid with moving, deforming triangle-mesh boundaries."""
