@@ -1,0 +1,350 @@
+"""Skinning kernels: skin positions, velocities, Jacobian blocks and the Gᵀ force scatter.
+
+A skin vertex v has a rest position p0 and connections c in ``start[v]:start[v+1]``. A connection's
+master ``conn[c]`` is a frame index k when ``conn[c] >= 0`` and the point index j = -1 - conn[c]
+otherwise (FEM nodes and particles; element embeddings are expanded into point connections with the
+shape-function values folded into the weights). With weights w the vertex is
+
+    x = p0 + Σ_frames w_k (ΔT_k p0 − p0) + Σ_points w_j (x_j − X_j)          (linear blending)
+    x = p0 + W ((q̂/‖q̂‖)(p0) − p0)     + Σ_points w_j (x_j − X_j)          (dual quaternions)
+
+with ΔT_k = T_k T0_k⁻¹, q̂ = Σ w_k σ_k dq(ΔT_k) made sign-consistent against the vertex's largest-
+weight frame (σ_k = ±1) and W = Σ_frames w_k. A frame's generalised velocity is (v, ω): v the world
+velocity of its origin, ω the world angular velocity. Quaternions are (x, y, z, w).
+
+Kernels are built per scalar type (float32 for simulation, float64 for finite-difference checks)
+by :func:`skinning_kernels`; each scalar type is one Warp module.
+"""
+
+
+import functools
+
+import warp as wp
+
+BLEND_LINEAR = 0
+BLEND_DUAL_QUATERNION = 1
+
+
+@functools.cache
+def skinning_kernels(scalar=wp.float32):
+    """Return a namespace of the skinning kernels for ``scalar`` (``wp.float32`` or ``wp.float64``)."""
+    vec3 = wp.types.vector(3, scalar)
+    vec6 = wp.types.vector(6, scalar)
+    quat = wp.types.quaternion(scalar)
+    mat33 = wp.types.matrix((3, 3), scalar)
+    transform = wp.types.transformation(scalar)
+    module = f"warpskin_kernels_skinning_{scalar.__name__}"
+    zero = scalar(0.0)
+    half = scalar(0.5)
+    two = scalar(2.0)
+
+    @wp.func(module=module)
+    def pure(a: vec3) -> quat:
+        return quat(a[0], a[1], a[2], zero)
+
+    @wp.func(module=module)
+    def conj(q: quat) -> quat:
+        return quat(-q[0], -q[1], -q[2], q[3])
+
+    @wp.func(module=module)
+    def qvec(q: quat) -> vec3:
+        return vec3(q[0], q[1], q[2])
+
+    @wp.func(module=module)
+    def qdot(a: quat, b: quat) -> scalar:
+        return a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3]
+
+    @wp.func(module=module)
+    def dq_apply(r: quat, d: quat, p: vec3) -> vec3:
+        # rigid transform of p by the (unnormalised) dual quaternion (r, d): (r p r* + 2 d r*) / |r|²
+        m = qdot(r, r)
+        return (qvec(r * pure(p) * conj(r)) + two * qvec(d * conj(r))) / m
+
+    @wp.func(module=module)
+    def dq_apply_dir(r: quat, d: quat, p: vec3, x: vec3, dr: quat, dd: quat) -> vec3:
+        # directional derivative of dq_apply(r, d, p) along (dr, dd); x = dq_apply(r, d, p)
+        m = qdot(r, r)
+        P = pure(p)
+        dn = qvec(dr * P * conj(r) + r * P * conj(dr)) + two * qvec(dd * conj(r) + d * conj(dr))
+        return (dn - two * qdot(r, dr) * x) / m
+
+    @wp.func(module=module)
+    def blend_dq(
+        v: int,
+        start: wp.array(dtype=wp.int32),
+        conn: wp.array(dtype=wp.int32),
+        weight: wp.array(dtype=scalar),
+        dq_r: wp.array(dtype=quat),
+        dq_d: wp.array(dtype=quat),
+    ):
+        # sign-consistent weighted sum of the frames' delta dual quaternions; pivot = largest weight
+        c0 = start[v]
+        c1 = start[v + 1]
+        pivot = quat(zero, zero, zero, scalar(1.0))
+        wmax = scalar(-1.0)
+        for c in range(c0, c1):
+            m = conn[c]
+            if m >= 0:
+                if weight[c] > wmax:
+                    wmax = weight[c]
+                    pivot = dq_r[m]
+        r = quat(zero, zero, zero, zero)
+        d = quat(zero, zero, zero, zero)
+        W = zero
+        for c in range(c0, c1):
+            m = conn[c]
+            if m >= 0:
+                w = weight[c]
+                if qdot(dq_r[m], pivot) < zero:
+                    w = -w
+                r = r + w * dq_r[m]
+                d = d + w * dq_d[m]
+                W = W + weight[c]
+        return r, d, W
+
+    @wp.func(module=module)
+    def dq_frame_block(
+        r: quat, d: quat, W: scalar, p: vec3, x: vec3, ws: scalar, rk: quat, dtk: vec3, ck: vec3
+    ):
+        # 3x6 block (lin, ang) of the DQ frame part W (x(r, d) − p) for one frame with signed weight ws.
+        # dr_k = ½ (ω, 0) r_k ; dt_k = v + c_k × ω ; dd_k = ½ (dt_k, 0) r_k + ½ (t_k, 0) dr_k
+        zq = quat(zero, zero, zero, zero)
+        e0 = vec3(scalar(1.0), zero, zero)
+        e1 = vec3(zero, scalar(1.0), zero)
+        e2 = vec3(zero, zero, scalar(1.0))
+        s = W * ws * half
+        l0 = dq_apply_dir(r, d, p, x, zq, s * pure(e0) * rk)
+        l1 = dq_apply_dir(r, d, p, x, zq, s * pure(e1) * rk)
+        l2 = dq_apply_dir(r, d, p, x, zq, s * pure(e2) * rk)
+        dr0 = half * pure(e0) * rk
+        dr1 = half * pure(e1) * rk
+        dr2 = half * pure(e2) * rk
+        T = pure(dtk)
+        a0 = dq_apply_dir(r, d, p, x, W * ws * dr0, W * ws * (half * pure(wp.cross(ck, e0)) * rk + half * T * dr0))
+        a1 = dq_apply_dir(r, d, p, x, W * ws * dr1, W * ws * (half * pure(wp.cross(ck, e1)) * rk + half * T * dr1))
+        a2 = dq_apply_dir(r, d, p, x, W * ws * dr2, W * ws * (half * pure(wp.cross(ck, e2)) * rk + half * T * dr2))
+        return wp.matrix_from_cols(l0, l1, l2), wp.matrix_from_cols(a0, a1, a2)
+
+    @wp.func(module=module)
+    def skew(a: vec3) -> mat33:
+        return mat33(zero, -a[2], a[1], a[2], zero, -a[0], -a[1], a[0], zero)
+
+    @wp.kernel(module=module)
+    def frame_deltas(
+        pose: wp.array(dtype=transform),
+        rest_pose: wp.array(dtype=transform),
+        dR: wp.array(dtype=mat33),
+        dt: wp.array(dtype=vec3),
+        dq_r: wp.array(dtype=quat),
+        dq_d: wp.array(dtype=quat),
+    ):
+        """ΔT_k = T_k T0_k⁻¹ of each frame as a rotation matrix, a translation and a dual quaternion."""
+        k = wp.tid()
+        q = wp.transform_get_rotation(pose[k])
+        q0 = wp.transform_get_rotation(rest_pose[k])
+        r = q * conj(q0) / qdot(q0, q0)
+        r = r / wp.sqrt(qdot(r, r))
+        t = wp.transform_get_translation(pose[k]) - wp.quat_rotate(r, wp.transform_get_translation(rest_pose[k]))
+        dR[k] = wp.quat_to_matrix(r)
+        dt[k] = t
+        dq_r[k] = r
+        dq_d[k] = half * pure(t) * r
+
+    @wp.kernel(module=module)
+    def skin_positions(
+        mode: int,
+        p0: wp.array(dtype=vec3),
+        start: wp.array(dtype=wp.int32),
+        conn: wp.array(dtype=wp.int32),
+        weight: wp.array(dtype=scalar),
+        dR: wp.array(dtype=mat33),
+        dt: wp.array(dtype=vec3),
+        dq_r: wp.array(dtype=quat),
+        dq_d: wp.array(dtype=quat),
+        x_pts: wp.array(dtype=vec3),
+        X_pts: wp.array(dtype=vec3),
+        out: wp.array(dtype=vec3),
+    ):
+        """Skin vertex positions (eq. 3 of Stavness et al. 2014)."""
+        v = wp.tid()
+        p = p0[v]
+        acc = p
+        for c in range(start[v], start[v + 1]):
+            m = conn[c]
+            w = weight[c]
+            if m < 0:
+                j = -1 - m
+                acc = acc + w * (x_pts[j] - X_pts[j])
+            elif mode == 0:
+                acc = acc + w * (dR[m] @ p + dt[m] - p)
+        if mode == 1:
+            r, d, W = blend_dq(v, start, conn, weight, dq_r, dq_d)
+            if W > zero:
+                acc = acc + W * (dq_apply(r, d, p) - p)
+        out[v] = acc
+
+    @wp.func(module=module)
+    def conn_block(
+        mode: int,
+        c: int,
+        p: vec3,
+        conn: wp.array(dtype=wp.int32),
+        weight: wp.array(dtype=scalar),
+        dR: wp.array(dtype=mat33),
+        dt: wp.array(dtype=vec3),
+        dq_r: wp.array(dtype=quat),
+        pose: wp.array(dtype=transform),
+        r: quat,
+        d: quat,
+        W: scalar,
+        x: vec3,
+        pivot: quat,
+    ):
+        # 3x6 block (lin, ang) of G for connection c; for a point connection lin = w I, ang = 0
+        m = conn[c]
+        w = weight[c]
+        lin = mat33(zero)
+        ang = mat33(zero)
+        if m < 0:
+            lin = w * wp.identity(3, scalar)
+        elif mode == 0:
+            l = dR[m] @ p + dt[m] - wp.transform_get_translation(pose[m])
+            lin = w * wp.identity(3, scalar)
+            ang = -w * skew(l)
+        else:
+            ws = w
+            if qdot(dq_r[m], pivot) < zero:
+                ws = -w
+            if W > zero:
+                ck = wp.transform_get_translation(pose[m]) - dt[m]
+                lin, ang = dq_frame_block(r, d, W, p, x, ws, dq_r[m], dt[m], ck)
+        return lin, ang
+
+    @wp.func(module=module)
+    def dq_context(
+        mode: int,
+        v: int,
+        p: vec3,
+        start: wp.array(dtype=wp.int32),
+        conn: wp.array(dtype=wp.int32),
+        weight: wp.array(dtype=scalar),
+        dq_r: wp.array(dtype=quat),
+        dq_d: wp.array(dtype=quat),
+    ):
+        # blended DQ (r, d), frame weight W, transformed point x and the sign pivot of vertex v
+        r = quat(zero, zero, zero, scalar(1.0))
+        d = quat(zero, zero, zero, zero)
+        W = zero
+        x = p
+        pivot = quat(zero, zero, zero, scalar(1.0))
+        if mode == 1:
+            r, d, W = blend_dq(v, start, conn, weight, dq_r, dq_d)
+            if W > zero:
+                x = dq_apply(r, d, p)
+            # the pivot is the rotation of the largest-weight frame (as in blend_dq)
+            wmax = scalar(-1.0)
+            for c in range(start[v], start[v + 1]):
+                m = conn[c]
+                if m >= 0:
+                    if weight[c] > wmax:
+                        wmax = weight[c]
+                        pivot = dq_r[m]
+        return r, d, W, x, pivot
+
+    @wp.kernel(module=module)
+    def skin_blocks(
+        mode: int,
+        p0: wp.array(dtype=vec3),
+        start: wp.array(dtype=wp.int32),
+        conn: wp.array(dtype=wp.int32),
+        weight: wp.array(dtype=scalar),
+        dR: wp.array(dtype=mat33),
+        dt: wp.array(dtype=vec3),
+        dq_r: wp.array(dtype=quat),
+        dq_d: wp.array(dtype=quat),
+        pose: wp.array(dtype=transform),
+        block_lin: wp.array(dtype=mat33),
+        block_ang: wp.array(dtype=mat33),
+    ):
+        """Per-connection 3x6 blocks of the velocity Jacobian G (eq. 2): ẋ_v = Σ_c [lin, ang]_c u_m(c)."""
+        v = wp.tid()
+        p = p0[v]
+        r, d, W, x, pivot = dq_context(mode, v, p, start, conn, weight, dq_r, dq_d)
+        for c in range(start[v], start[v + 1]):
+            lin, ang = conn_block(mode, c, p, conn, weight, dR, dt, dq_r, pose, r, d, W, x, pivot)
+            block_lin[c] = lin
+            block_ang[c] = ang
+
+    @wp.kernel(module=module)
+    def skin_velocities(
+        mode: int,
+        p0: wp.array(dtype=vec3),
+        start: wp.array(dtype=wp.int32),
+        conn: wp.array(dtype=wp.int32),
+        weight: wp.array(dtype=scalar),
+        dR: wp.array(dtype=mat33),
+        dt: wp.array(dtype=vec3),
+        dq_r: wp.array(dtype=quat),
+        dq_d: wp.array(dtype=quat),
+        pose: wp.array(dtype=transform),
+        frame_vel: wp.array(dtype=vec6),
+        point_vel: wp.array(dtype=vec3),
+        out: wp.array(dtype=vec3),
+    ):
+        """Skin vertex velocities ẋ = G u from frame velocities (v, ω) and point velocities."""
+        v = wp.tid()
+        p = p0[v]
+        r, d, W, x, pivot = dq_context(mode, v, p, start, conn, weight, dq_r, dq_d)
+        acc = vec3(zero)
+        for c in range(start[v], start[v + 1]):
+            lin, ang = conn_block(mode, c, p, conn, weight, dR, dt, dq_r, pose, r, d, W, x, pivot)
+            m = conn[c]
+            if m < 0:
+                acc = acc + lin @ point_vel[-1 - m]
+            else:
+                u = frame_vel[m]
+                acc = acc + lin @ vec3(u[0], u[1], u[2]) + ang @ vec3(u[3], u[4], u[5])
+        out[v] = acc
+
+    @wp.kernel(module=module)
+    def skin_scatter(
+        mode: int,
+        p0: wp.array(dtype=vec3),
+        start: wp.array(dtype=wp.int32),
+        conn: wp.array(dtype=wp.int32),
+        weight: wp.array(dtype=scalar),
+        dR: wp.array(dtype=mat33),
+        dt: wp.array(dtype=vec3),
+        dq_r: wp.array(dtype=quat),
+        dq_d: wp.array(dtype=quat),
+        pose: wp.array(dtype=transform),
+        force: wp.array(dtype=vec3),
+        frame_wrench: wp.array(dtype=vec6),
+        point_force: wp.array(dtype=vec3),
+    ):
+        """Force scatter f_m += Gᵀ f_a (eq. 8): skin-vertex forces to frame wrenches (f, τ) and point forces."""
+        v = wp.tid()
+        p = p0[v]
+        f = force[v]
+        r, d, W, x, pivot = dq_context(mode, v, p, start, conn, weight, dq_r, dq_d)
+        for c in range(start[v], start[v + 1]):
+            lin, ang = conn_block(mode, c, p, conn, weight, dR, dt, dq_r, pose, r, d, W, x, pivot)
+            m = conn[c]
+            if m < 0:
+                wp.atomic_add(point_force, -1 - m, wp.transpose(lin) @ f)
+            else:
+                fl = wp.transpose(lin) @ f
+                fa = wp.transpose(ang) @ f
+                wp.atomic_add(frame_wrench, m, vec6(fl[0], fl[1], fl[2], fa[0], fa[1], fa[2]))
+
+    class K:
+        pass
+
+    K.scalar = scalar
+    K.vec3, K.vec6, K.quat, K.mat33, K.transform = vec3, vec6, quat, mat33, transform
+    K.frame_deltas = frame_deltas
+    K.skin_positions = skin_positions
+    K.skin_blocks = skin_blocks
+    K.skin_velocities = skin_velocities
+    K.skin_scatter = skin_scatter
+    return K

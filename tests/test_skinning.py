@@ -1,0 +1,256 @@
+"""Skinning core: forward map vs a float64 NumPy reference, G vs finite differences, Gᵀ, rigid motion."""
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from warpskin import InputError
+from warpskin.skinning import Skin, make_skin_weights
+
+
+# ----------------------------------------------------------------------------- float64 reference
+def qmul(a, b):
+    """Hamilton product of quaternions stored (x, y, z, w)."""
+    av, aw = a[:3], a[3]
+    bv, bw = b[:3], b[3]
+    return np.concatenate([aw * bv + bw * av + np.cross(av, bv), [aw * bw - av @ bv]])
+
+
+def qconj(q):
+    return np.array([-q[0], -q[1], -q[2], q[3]])
+
+
+def ref_positions(p0, W, T0, T, X, x, blending):
+    """Reference skinning written from the formulas (Kavan et al. 2008 for dual quaternions)."""
+    out = np.array(p0, dtype=np.float64)
+    F = len(T0)
+    for v in range(len(p0)):
+        fr = [(m, w) for m, w in W[v] if m >= 0]
+        pt = [(-1 - m, w) for m, w in W[v] if m < 0]
+        for j, w in pt:
+            out[v] += w * (x[j] - X[j])
+        if not fr:
+            continue
+        Rk = [Rotation.from_quat(T[k, 3:]) * Rotation.from_quat(T0[k, 3:]).inv() for k in range(F)]
+        if blending == "linear":
+            for k, w in fr:
+                moved = Rk[k].apply(p0[v] - T0[k, :3]) + T[k, :3]
+                out[v] += w * (moved - p0[v])
+        else:
+            piv = max(fr, key=lambda t: t[1])[0]
+            rpiv = Rk[piv].as_quat()
+            real = np.zeros(4)
+            dual = np.zeros(4)
+            Wf = 0.0
+            for k, w in fr:
+                r = Rk[k].as_quat()
+                t = T[k, :3] - Rk[k].apply(T0[k, :3])
+                d = 0.5 * qmul(np.r_[t, 0.0], r)
+                s = 1.0 if r @ rpiv >= 0 else -1.0
+                real += s * w * r
+                dual += s * w * d
+                Wf += w
+            n = np.linalg.norm(real)
+            real, dual = real / n, dual / n
+            # project the dual part orthogonal to the real part (unit dual quaternion)
+            dual = dual - (real @ dual) * real
+            t = 2.0 * qmul(dual, qconj(real))[:3]
+            moved = Rotation.from_quat(real).apply(p0[v]) + t
+            out[v] += Wf * (moved - p0[v])
+    return out
+
+
+def random_case(rng, V=12, F=3, P=4, n_frame=3, n_point=2):
+    p0 = rng.normal(size=(V, 3))
+    T0 = np.concatenate([rng.normal(size=(F, 3)), Rotation.random(F, random_state=rng.integers(1 << 30)).as_quat()], 1)
+    T = np.concatenate([rng.normal(size=(F, 3)), Rotation.random(F, random_state=rng.integers(1 << 30)).as_quat()], 1)
+    # keep rotations within ~100° of the rest pose so blends are well away from the antipodal case
+    for k in range(F):
+        rv = Rotation.from_quat(T[k, 3:]).as_rotvec()
+        rv *= min(1.0, 1.7 / max(np.linalg.norm(rv), 1e-9))
+        T[k, 3:] = (Rotation.from_rotvec(rv) * Rotation.from_quat(T0[k, 3:])).as_quat()
+    X = rng.normal(size=(P, 3))
+    x = X + 0.3 * rng.normal(size=(P, 3))
+    fv, fk, fw, pv, pj, pw = [], [], [], [], [], []
+    for v in range(V):
+        ks = rng.choice(F, size=min(n_frame, F), replace=False) if F else []
+        js = rng.choice(P, size=min(n_point, P), replace=False) if P else []
+        w = rng.uniform(0.1, 1.0, size=len(ks) + len(js))
+        w /= w.sum()
+        for a, k in enumerate(ks):
+            fv.append(v), fk.append(k), fw.append(w[a])
+        for b, j in enumerate(js):
+            pv.append(v), pj.append(j), pw.append(w[len(ks) + b])
+    weights = make_skin_weights(V, num_frames=F, num_points=P, frames=(fv, fk, fw), points=(pv, pj, pw))
+    return p0, weights, T0, T, X, x
+
+
+def conn_lists(weights):
+    return [[(int(weights.master[c]), float(weights.weight[c])) for c in range(weights.start[v], weights.start[v + 1])] for v in range(weights.num_vertices)]
+
+
+@pytest.mark.parametrize("blending", ["linear", "dual-quaternion"])
+@pytest.mark.parametrize("precision,tol", [("float64", 1e-12), ("float32", 2e-5)])
+@pytest.mark.parametrize("kinds", [(3, 0), (0, 2), (2, 2)])
+def test_forward_map_matches_reference(wp, blending, precision, tol, kinds):
+    rng = np.random.default_rng(hash((blending, kinds)) % (1 << 31))
+    p0, weights, T0, T, X, x = random_case(rng, n_frame=kinds[0], n_point=kinds[1])
+    skin = Skin(p0, weights, frame_rest_poses=T0, point_rest_positions=X, blending=blending, precision=precision)
+    got = skin.positions(T, x)
+    want = ref_positions(p0, conn_lists(weights), T0, T, X, x, blending)
+    assert np.abs(got - want).max() <= tol * max(1.0, np.abs(want).max())
+    # at the rest state the skin is at rest
+    assert np.abs(skin.positions(T0, X) - p0).max() <= tol
+
+
+# ----------------------------------------------------------------------------- Jacobian
+def perturbed(T, x, dof, eps, F):
+    """Masters moved by eps along one generalised DOF: frame (v, ω) world, or a point coordinate."""
+    T = T.copy()
+    x = x.copy()
+    if dof < 6 * F:
+        k, a = divmod(dof, 6)
+        if a < 3:
+            T[k, a] += eps
+        else:
+            rv = np.zeros(3)
+            rv[a - 3] = eps
+            T[k, 3:] = (Rotation.from_rotvec(rv) * Rotation.from_quat(T[k, 3:])).as_quat()
+    else:
+        j, a = divmod(dof - 6 * F, 3)
+        x[j, a] += eps
+    return T, x
+
+
+@pytest.mark.parametrize("blending", ["linear", "dual-quaternion"])
+def test_jacobian_equals_finite_differences(wp, blending):
+    rng = np.random.default_rng(7 if blending == "linear" else 8)
+    p0, weights, T0, T, X, x = random_case(rng, V=10, F=3, P=3, n_frame=3, n_point=2)
+    skin = Skin(p0, weights, frame_rest_poses=T0, point_rest_positions=X, blending=blending, precision="float64")
+    G = skin.jacobian(T, x).toarray()
+    F = len(T)
+    eps = 1e-6
+    G_fd = np.zeros_like(G)
+    for dof in range(G.shape[1]):
+        Tp, xp = perturbed(T, x, dof, eps, F)
+        Tm, xm = perturbed(T, x, dof, -eps, F)
+        G_fd[:, dof] = (skin.positions(Tp, xp) - skin.positions(Tm, xm)).reshape(-1) / (2 * eps)
+    rel = np.abs(G - G_fd).max() / np.abs(G_fd).max()
+    assert rel <= 1e-6, rel
+    # the velocity kernel is G u
+    u = rng.normal(size=G.shape[1])
+    vel = skin.velocities(T, u[: 6 * F].reshape(F, 6), x, u[6 * F :].reshape(-1, 3))
+    assert np.allclose(vel.reshape(-1), G @ u, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("blending", ["linear", "dual-quaternion"])
+@pytest.mark.parametrize("precision", ["float64", "float32"])
+def test_scatter_is_transpose_and_virtual_work(wp, blending, precision):
+    rng = np.random.default_rng(11)
+    p0, weights, T0, T, X, x = random_case(rng, V=20, F=4, P=5, n_frame=3, n_point=2)
+    skin = Skin(p0, weights, frame_rest_poses=T0, point_rest_positions=X, blending=blending, precision=precision)
+    G = skin.jacobian(T, x)
+    f = rng.normal(size=(20, 3))
+    wrench, pf = skin.scatter_forces(f, T, x)
+    fm = np.concatenate([wrench.reshape(-1), pf.reshape(-1)])
+    tol = 1e-12 if precision == "float64" else 1e-5
+    assert np.allclose(fm, G.T @ f.reshape(-1), rtol=tol, atol=tol * np.abs(fm).max())
+    u = rng.normal(size=G.shape[1])
+    lhs = f.reshape(-1) @ (G @ u)
+    assert abs(lhs - fm @ u) <= tol * 10 * (abs(lhs) + 1)
+
+
+# ----------------------------------------------------------------------------- invariances
+def random_rigid(rng):
+    return Rotation.from_rotvec(rng.normal(size=3) * 0.8), rng.normal(size=3)
+
+
+def apply_rigid(Rm, t, T):
+    T = T.copy()
+    T[:, :3] = Rm.apply(T[:, :3]) + t
+    T[:, 3:] = (Rm * Rotation.from_quat(T[:, 3:])).as_quat()
+    return T
+
+
+@pytest.mark.parametrize("blending", ["linear", "dual-quaternion"])
+def test_common_rigid_motion_moves_skin_rigidly(wp, blending):
+    """Frames and element-embedded points moved by one rigid motion move the skin rigidly."""
+    rng = np.random.default_rng(3)
+    V, F = 15, 3
+    p0 = rng.normal(size=(V, 3))
+    T0 = np.concatenate([rng.normal(size=(F, 3)), Rotation.random(F, random_state=5).as_quat()], 1)
+    tet = rng.normal(size=(4, 3))
+    if np.linalg.det(np.stack([tet[1] - tet[0], tet[2] - tet[0], tet[3] - tet[0]])) < 0:
+        tet[[1, 2]] = tet[[2, 1]]
+    from warpskin.skinning import tet_coords
+
+    N = tet_coords(np.repeat(tet[None], V, 0), p0)
+    wf = rng.uniform(0.2, 1.0, size=(V, F))
+    we = rng.uniform(0.2, 1.0, size=V)
+    s = wf.sum(1) + we
+    wf /= s[:, None]
+    we /= s
+    vv, kk = np.meshgrid(np.arange(V), np.arange(F), indexing="ij")
+    weights = make_skin_weights(
+        V, num_frames=F, num_points=4, frames=(vv.ravel(), kk.ravel(), wf.ravel()), elements=(np.arange(V), np.tile(np.arange(4), (V, 1)), N, we)
+    )
+    skin = Skin(p0, weights, frame_rest_poses=T0, point_rest_positions=tet, blending=blending, precision="float64")
+    Rm, t = random_rigid(rng)
+    got = skin.positions(apply_rigid(Rm, t, T0), Rm.apply(tet) + t)
+    assert np.abs(got - (Rm.apply(p0) + t)).max() < 1e-10
+
+
+@pytest.mark.parametrize("blending", ["linear", "dual-quaternion"])
+def test_weight_one_follows_its_master(wp, blending):
+    rng = np.random.default_rng(4)
+    V, F = 8, 2
+    p0 = rng.normal(size=(V, 3))
+    T0 = np.concatenate([rng.normal(size=(F, 3)), Rotation.random(F, random_state=2).as_quat()], 1)
+    owner = np.arange(V) % F
+    weights = make_skin_weights(V, num_frames=F, frames=(np.arange(V), owner, np.ones(V)))
+    skin = Skin(p0, weights, frame_rest_poses=T0, blending=blending, precision="float64")
+    T = T0.copy()
+    motions = [random_rigid(rng) for _ in range(F)]
+    for k, (Rm, t) in enumerate(motions):
+        T[k : k + 1] = apply_rigid(Rm, t, T0[k : k + 1])
+    got = skin.positions(T)
+    for v in range(V):
+        Rm, t = motions[owner[v]]
+        assert np.allclose(got[v], Rm.apply(p0[v]) + t, atol=1e-10)
+
+
+def test_point_connection_is_a_displacement(wp):
+    """A displacement (point) connection follows its master's translation exactly (eq. 4)."""
+    p0 = np.array([[0.0, 0.0, 0.0], [1.0, 2.0, 3.0]])
+    X = np.array([[5.0, 5.0, 5.0]])
+    weights = make_skin_weights(2, num_points=1, points=([0, 1], [0, 0], [1.0, 0.25]))
+    skin = Skin(p0, weights, point_rest_positions=X, precision="float64")
+    d = np.array([0.1, -0.2, 0.3])
+    got = skin.positions(points=X + d)
+    assert np.allclose(got, p0 + np.array([[1.0], [0.25]]) * d)
+
+
+# ----------------------------------------------------------------------------- bad input
+def test_bad_weights_and_indices_raise_clear_errors(wp):
+    with pytest.raises(InputError, match="negative"):
+        make_skin_weights(2, num_frames=1, frames=([0, 1], [0, 0], [1.0, -0.5]))
+    with pytest.raises(InputError, match="not finite"):
+        make_skin_weights(2, num_frames=1, frames=([0, 1], [0, 0], [1.0, np.nan]))
+    with pytest.raises(InputError, match="frame index 3"):
+        make_skin_weights(2, num_frames=2, frames=([0, 1], [0, 3], [1.0, 1.0]))
+    with pytest.raises(InputError, match="vertex index 5"):
+        make_skin_weights(2, num_points=1, points=([0, 5], [0, 0], [1.0, 1.0]))
+    with pytest.raises(InputError, match="sum to"):
+        make_skin_weights(1, num_frames=2, frames=([0, 0], [0, 1], [0.7, 0.7]))
+    w = make_skin_weights(1, num_frames=2, frames=([0, 0], [0, 1], [0.7, 0.7]), normalize=True)
+    assert np.isclose(w.weight.sum() + w.base_weight.sum(), 1.0)
+    ok = make_skin_weights(1, num_frames=1, frames=([0], [0], [1.0]))
+    with pytest.raises(InputError, match="not unit length"):
+        Skin(np.zeros((1, 3)), ok, frame_rest_poses=[[0, 0, 0, 0, 0, 0, 2.0]])
+    with pytest.raises(InputError, match="frame_rest_poses has 2 frames"):
+        Skin(np.zeros((1, 3)), ok, frame_rest_poses=np.tile([0, 0, 0, 0, 0, 0, 1.0], (2, 1)))
+    with pytest.raises(InputError, match="blending"):
+        Skin(np.zeros((1, 3)), ok, frame_rest_poses=[[0, 0, 0, 0, 0, 0, 1.0]], blending="spline")
+    skin = Skin(np.zeros((1, 3)), ok, frame_rest_poses=[[0, 0, 0, 0, 0, 0, 1.0]])
+    with pytest.raises(InputError, match="NaN"):
+        skin.positions([[np.nan, 0, 0, 0, 0, 0, 1.0]])
