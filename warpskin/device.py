@@ -18,7 +18,12 @@ def init_warp(quiet: bool = True):
     import warp as wp
 
     if not _initialised:
-        wp.config.quiet = quiet
+        if quiet:
+            # warp >= 1.17 has log levels; older versions a quiet flag
+            if hasattr(wp, "LOG_WARNING"):
+                wp.config.log_level = wp.LOG_WARNING
+            else:
+                wp.config.quiet = True
         cache = os.environ.get("WARP_CACHE_PATH")
         if cache:
             wp.config.kernel_cache_dir = cache
