@@ -119,10 +119,34 @@ def embed_points(points, nodes, elements, *, candidates: int = 12):
     dist = np.where(best_out > 0, np.linalg.norm(np.einsum("na,nai->ni", clamped, Xb) - p, axis=1), 0.0)
     resid = np.linalg.norm(np.einsum("na,nai->ni", N, Xb) - p, axis=1)
     ext = np.ptp(X, axis=0).max()
+    if kind == "hex":
+        # far outside, the trilinear map need not be invertible: extrapolate linearly instead, from
+        # the best of the hex's six tetrahedra (still exact: Σ N_a X_a = p)
+        far = np.nonzero(resid > 1e-9 * ext)[0]
+        if len(far):
+            N[far] = _hex_linear_extrapolation(Xb[far], p[far])
+            resid[far] = np.linalg.norm(np.einsum("na,nai->ni", N[far], Xb[far]) - p[far], axis=1)
     if (resid > 1e-6 * ext).any():
         i = int(np.argmax(resid))
         raise MeshError(f"embed_points: point {i} could not be embedded in element {int(best_e[i])} (residual {resid[i]:.3g} m)")
     return best_e, N, dist
+
+
+_HEX_TETS = np.array([[0, 1, 2, 6], [0, 2, 3, 6], [0, 3, 7, 6], [0, 7, 4, 6], [0, 4, 5, 6], [0, 5, 1, 6]])
+
+
+def _hex_linear_extrapolation(Xh: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Shape values (n, 8) from the barycentric coordinates in the nearest of each hex's 6 tets."""
+    best = np.full(len(p), np.inf)
+    N = np.zeros((len(p), 8))
+    for t in _HEX_TETS:
+        lam = tet_coords(Xh[:, t], p)
+        out = np.clip(-lam, 0.0, None).max(1)
+        better = out < best
+        best[better] = out[better]
+        N[better] = 0.0
+        N[np.ix_(np.nonzero(better)[0], t)] = lam[better]
+    return N
 
 
 def element_volumes(nodes, elements) -> np.ndarray:
