@@ -1,0 +1,201 @@
+"""Skinning throughput: linear, dual-quaternion, point and mixed skinning and the Gᵀ scatter.
+
+Every vertex has 4 influences. Each case is timed on the Warp device (graph-captured on CUDA) and
+beside it a vectorised NumPy implementation of the same work, in the same process. Effective GB/s
+counts the bytes of every array the kernel reads or writes once (a lower bound of the traffic).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._common import add_common_arguments, best_time, machine_info, peak_bandwidth, print_results
+
+CASES = ("linear", "dual-quaternion", "point", "mixed", "scatter")
+
+
+def add_arguments(parser):
+    add_common_arguments(parser)
+    parser.add_argument("--vertices", type=float, nargs="+", default=None, help="vertex counts (default 1e4 1e5, and 1e6 on CUDA)")
+    parser.add_argument("--frames", type=int, default=64, help="number of rigid frames (default %(default)s)")
+    parser.add_argument("--cases", nargs="+", choices=CASES, default=list(CASES))
+    parser.add_argument("--no-numpy", action="store_true", help="skip the NumPy reference")
+
+
+def make_problem(V: int, F: int, case: str, seed: int = 0):
+    """Random skin of V vertices with 4 influences each; returns (p0, idx (V,4), w (V,4), T0, T, X, x)."""
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(seed)
+    P = max(4, V // 4)
+    p0 = rng.uniform(-1, 1, size=(V, 3))
+    w = rng.uniform(0.1, 1.0, size=(V, 4))
+    w /= w.sum(1, keepdims=True)
+    # four distinct masters per vertex
+    fidx = (rng.integers(0, F, size=(V, 1)) + np.arange(4) * max(1, F // 4)) % F
+    pidx = (rng.integers(0, P, size=(V, 1)) + np.arange(4) * (P // 4)) % P
+    if case in ("linear", "dual-quaternion", "scatter"):
+        master = fidx
+    elif case == "point":
+        master = -1 - pidx
+    else:  # mixed: two frames and two points
+        master = np.concatenate([fidx[:, :2], -1 - pidx[:, 2:]], axis=1)
+    T0 = np.concatenate([rng.uniform(-1, 1, (F, 3)), Rotation.random(F, random_state=1).as_quat()], 1)
+    T = np.concatenate([rng.uniform(-1, 1, (F, 3)), (Rotation.from_rotvec(rng.normal(size=(F, 3)) * 0.5) * Rotation.from_quat(T0[:, 3:])).as_quat()], 1)
+    X = rng.uniform(-1, 1, size=(P, 3))
+    x = X + 0.05 * rng.normal(size=(P, 3))
+    return p0, master, w, T0, T, X, x
+
+
+# ----------------------------------------------------------------------------- NumPy reference
+def _qmul(a, b):
+    av, aw = a[..., :3], a[..., 3:]
+    bv, bw = b[..., :3], b[..., 3:]
+    return np.concatenate([aw * bv + bw * av + np.cross(av, bv), aw * bw - np.sum(av * bv, -1, keepdims=True)], -1)
+
+
+def numpy_deltas(T0, T):
+    from scipy.spatial.transform import Rotation
+
+    r = (Rotation.from_quat(T[:, 3:]) * Rotation.from_quat(T0[:, 3:]).inv())
+    dR = r.as_matrix()
+    t = T[:, :3] - r.apply(T0[:, :3])
+    rq = r.as_quat()
+    d = 0.5 * _qmul(np.concatenate([t, np.zeros((len(t), 1))], 1), rq)
+    return dR, t, rq, d
+
+
+def numpy_skin(case, p0, master, w, deltas, X, x):
+    dR, t, rq, dq = deltas
+    out = p0.copy()
+    fr = master >= 0
+    k = np.where(fr, master, 0)
+    j = np.where(fr, 0, -1 - master)
+    pw = np.where(fr, 0.0, w)
+    out += np.einsum("vc,vci->vi", pw, x[j] - X[j])
+    if case == "dual-quaternion":
+        fw = np.where(fr, w, 0.0)
+        rk = rq[k]
+        piv = rk[np.arange(len(p0)), np.argmax(fw, 1)]
+        s = np.where(np.sum(rk * piv[:, None], -1) < 0, -fw, fw)
+        r = np.einsum("vc,vcq->vq", s, rk)
+        d = np.einsum("vc,vcq->vq", s, dq[k])
+        m = np.sum(r * r, 1, keepdims=True)
+        rc = r * [-1, -1, -1, 1]
+        P = np.concatenate([p0, np.zeros((len(p0), 1))], 1)
+        moved = (_qmul(_qmul(r, P), rc)[:, :3] + 2 * _qmul(d, rc)[:, :3]) / m
+        out += fw.sum(1, keepdims=True) * (moved - p0)
+    else:
+        fw = np.where(fr, w, 0.0)
+        moved = np.einsum("vcij,vj->vci", dR[k], p0) + t[k]
+        out += np.einsum("vc,vci->vi", fw, moved - p0[:, None])
+    return out
+
+
+def numpy_scatter(p0, master, w, deltas, T, f, F):
+    dR, t, _, _ = deltas
+    k = master
+    l = np.einsum("vcij,vj->vci", dR[k], p0) + t[k] - T[k, :3]
+    force = w[..., None] * f[:, None, :]
+    torque = np.cross(l, force)
+    out = np.zeros((F, 6))
+    for a in range(3):
+        out[:, a] = np.bincount(k.ravel(), force[..., a].ravel(), minlength=F)
+        out[:, 3 + a] = np.bincount(k.ravel(), torque[..., a].ravel(), minlength=F)
+    return out
+
+
+# ----------------------------------------------------------------------------- Warp
+def bytes_moved(case, V, F, P, nc):
+    per_vertex = 12 + 4 + 12  # p0, start, output (or the force input for the scatter)
+    conn = nc * (4 + 4)
+    masters = F * (36 + 12 + 32 + 28) + (P * 24 if case in ("point", "mixed") else 0)
+    if case == "scatter":
+        masters += F * 24
+    return V * per_vertex + conn + masters
+
+
+def run_case(case, V, F, device, repeat, with_numpy):
+    import warp as wp
+
+    from ..skinning import Skin, make_skin_weights
+
+    p0, master, w, T0, T, X, x = make_problem(V, F, case)
+    vv = np.repeat(np.arange(V), 4)
+    m = master.ravel()
+    wf = w.ravel()
+    fr = m >= 0
+    P = len(X)
+    weights = make_skin_weights(
+        V, num_frames=F, num_points=P, frames=(vv[fr], m[fr], wf[fr]), points=(vv[~fr], -1 - m[~fr], wf[~fr]) if (~fr).any() else None
+    )
+    blending = "dual-quaternion" if case == "dual-quaternion" else "linear"
+    skin = Skin(p0, weights, frame_rest_poses=T0, point_rest_positions=X, blending=blending, device=device)
+    skin.set_masters(T, x)
+    out = wp.zeros(V, dtype=wp.vec3, device=skin.device)
+    sync = lambda: wp.synchronize_device(skin.device)  # noqa: E731
+    if case == "scatter":
+        f = rng_forces(V)
+        fw = wp.zeros(F, dtype=wp.types.vector(6, wp.float32), device=skin.device)
+        pf = wp.zeros(max(P, 1), dtype=wp.vec3, device=skin.device)
+        fd = wp.array(f.astype(np.float32), dtype=wp.vec3, device=skin.device)
+
+        def work():
+            fw.zero_()
+            skin.launch_scatter(fd, fw, pf)
+    else:
+
+        def work():
+            skin.launch_frame_deltas()
+            skin.launch_positions(out)
+
+    reps = repeat or (20 if skin.device.is_cuda else max(3, int(2e6 // V)))
+    if skin.device.is_cuda:
+        work()
+        with wp.ScopedCapture(device=skin.device) as cap:
+            for _ in range(10):
+                work()
+        t = best_time(lambda: wp.capture_launch(cap.graph), repeat=reps, sync=sync) / 10
+    else:
+        t = best_time(work, repeat=reps, sync=sync)
+    # check the result against NumPy (correctness guard for the benchmark itself)
+    deltas = numpy_deltas(T0, T)
+    row = {"case": case, "vertices": V, "warp_ms": 1e3 * t, "Mvert/s": V / t / 1e6}
+    nb = bytes_moved(case, V, F, P, len(m))
+    row["GB/s"] = nb / t / 1e9
+    peak = peak_bandwidth(skin.device)
+    if peak:
+        row["bw_frac"] = nb / t / peak
+    if with_numpy:
+        if case == "scatter":
+            ref = lambda: numpy_scatter(p0, master, w, deltas, T, f, F)  # noqa: E731
+        else:
+            ref = lambda: numpy_skin(case, p0, master, w, deltas, X, x)  # noqa: E731
+        tn = best_time(lambda: (numpy_deltas(T0, T), ref()), repeat=2 if V >= 1e6 else 3)
+        got = fw.numpy()[:F] if case == "scatter" else out.numpy()
+        want = ref()
+        err = np.abs(got - want).max() / max(np.abs(want).max(), 1e-30)
+        row.update({"numpy_ms": 1e3 * tn, "speedup": tn / t, "rel_err": err})
+    return row
+
+
+def rng_forces(V):
+    return np.random.default_rng(5).normal(size=(V, 3))
+
+
+def main(args) -> int:
+    from ..device import init_warp, resolve_device
+    from ..errors import InputError
+
+    if args.frames < 4:
+        raise InputError(f"--frames must be at least 4 (4 distinct influences per vertex), got {args.frames}")
+
+    init_warp()
+    device = resolve_device(args.device)
+    sizes = args.vertices or ([1e4, 1e5, 1e6] if device.is_cuda else [1e4, 1e5])
+    rows = []
+    for V in sizes:
+        for case in args.cases:
+            rows.append(run_case(case, int(V), args.frames, device, args.repeat, not args.no_numpy))
+    print_results("skinning (4 influences per vertex)", rows, machine_info(device), as_json=args.json)
+    return 0
