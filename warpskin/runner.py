@@ -1,0 +1,456 @@
+"""The scene runner: ``warpskin list``, ``warpskin run SCENE`` and ``warpskin info FILE.usd``.
+
+Python API: :func:`run_scene` runs a scene (by CLI name, module name, path of a ``.py`` file defining
+``SCENE``, or a :class:`~warpskin.scene.Scene` subclass) and returns a summary dict;
+:func:`discover_scenes` lists the scenes of :mod:`warpskin.scenes`.
+
+The run loop: ``scene.setup(recorder)``, a frame at t = 0, then steps of ``dt`` (t = (i+1)·dt,
+assigned to ``scene.time``, never accumulated). A frame is recorded after the step whose time is
+nearest to each frame time k/fps (the first step with t ≥ k/fps − dt/2), with that step's time, so
+its USD time code is round(t·fps) = k whenever dt ≤ 1/fps. When dt > 1/fps every step is recorded.
+"""
+
+from __future__ import annotations
+
+import argparse
+import difflib
+import importlib
+import importlib.util
+import math
+import pkgutil
+import sys
+import time as _time
+from pathlib import Path
+
+from .errors import InputError, SimulationError
+
+# --- scene discovery --------------------------------------------------------------------------
+
+
+def _scene_class(module, origin: str):
+    from .scene import Scene
+
+    cls = getattr(module, "SCENE", None)
+    if not (isinstance(cls, type) and issubclass(cls, Scene)):
+        raise InputError(f"{origin} does not define SCENE as a subclass of warpskin.scene.Scene")
+    return cls
+
+
+def discover_scenes() -> dict[str, str]:
+    """CLI name → module name of every scene module in :mod:`warpskin.scenes` (``dam_break`` →
+    ``dam-break``), sorted by name. Modules whose names start with ``_`` are skipped."""
+    from . import scenes
+
+    mods = sorted(m.name for m in pkgutil.iter_modules(scenes.__path__) if not m.name.startswith("_"))
+    return {m.replace("_", "-"): f"warpskin.scenes.{m}" for m in mods}
+
+
+def _load_file(path: Path):
+    if not path.is_file():
+        raise InputError(f"scene file {path} does not exist")
+    name = f"_warpskin_scene_file_{abs(hash(str(path.resolve())))}"
+    spec = importlib.util.spec_from_file_location(name, path)
+    if spec is None or spec.loader is None:
+        raise InputError(f"cannot load scene file {path}")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module  # dataclasses and pickling look modules up by name
+    spec.loader.exec_module(module)
+    return _scene_class(module, str(path))
+
+
+def load_scene(name):
+    """Return ``(cli_name, Scene subclass)`` for a scene name, a ``.py`` path or a class.
+
+    Raises :class:`InputError` for unknown names, suggesting close ones.
+    """
+    from .scene import Scene
+
+    if isinstance(name, type):
+        if not issubclass(name, Scene):
+            raise InputError(f"{name.__name__} is not a subclass of warpskin.scene.Scene")
+        return name.__name__, name
+    text = str(name)
+    if text.endswith(".py"):
+        return Path(text).stem.replace("_", "-"), _load_file(Path(text))
+    scenes = discover_scenes()
+    key = text.replace("_", "-")
+    if key not in scenes:
+        close = difflib.get_close_matches(key, list(scenes), n=3, cutoff=0.5)
+        hint = f"; did you mean {' or '.join(close)}?" if close else ""
+        known = ", ".join(scenes) or "none"
+        raise InputError(f"unknown scene {text!r}{hint} (known: {known}; see 'warpskin list')")
+    module = importlib.import_module(scenes[key])
+    return key, _scene_class(module, scenes[key])
+
+
+def describe_scenes() -> list[dict]:
+    """``[{"name", "description", "params", "duration", "dt", "fps"}]`` for ``warpskin list``.
+    A module that fails to import is listed with ``"error"`` instead of failing the whole list."""
+    out = []
+    for key, modname in discover_scenes().items():
+        try:
+            cls = _scene_class(importlib.import_module(modname), modname)
+        except Exception as exc:  # one broken scene must not hide the others
+            out.append({"name": key, "error": f"{type(exc).__name__}: {exc}"})
+            continue
+        out.append({
+            "name": key,
+            "description": cls.description or ((cls.__doc__ or "").strip().splitlines() or [""])[0],
+            "params": dict(cls.params),
+            "duration": cls.duration,
+            "dt": cls.dt,
+            "fps": cls.fps,
+        })
+    return out
+
+
+# --- parameters -------------------------------------------------------------------------------
+
+
+def parse_sets(cls, items) -> dict:
+    """``["key=value", ...]`` → parameters converted to the type of each default."""
+    params = {}
+    for item in items or []:
+        if "=" not in item:
+            raise InputError(f"--set expects key=value, got {item!r}")
+        key, text = item.split("=", 1)
+        key = key.strip()
+        if key not in cls.params:
+            close = difflib.get_close_matches(key, list(cls.params), n=2, cutoff=0.5)
+            hint = f"; did you mean {' or '.join(close)}?" if close else ""
+            known = ", ".join(sorted(cls.params)) or "none"
+            raise InputError(f"unknown parameter {key!r}{hint} (known: {known})")
+        params[key] = cls.convert_param(key, text.strip())
+    return params
+
+
+def _check_params(cls, params: dict) -> dict:
+    """Python-API parameters: unknown keys are errors, strings are converted like ``--set``."""
+    out = {}
+    for key, value in (params or {}).items():
+        if key not in cls.params:
+            parse_sets(cls, [f"{key}=0"])  # raises with suggestions
+        out[key] = cls.convert_param(key, value) if isinstance(value, str) and not isinstance(cls.params[key], str) else value
+    return out
+
+
+def _positive(what: str, value, allow_zero=False) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{what} must be a number, got {value!r}") from None
+    if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
+        raise InputError(f"{what} must be {'>= 0' if allow_zero else '> 0'} and finite, got {value!r}")
+    return v
+
+
+# --- progress ---------------------------------------------------------------------------------
+
+
+class Progress:
+    """A one-line progress bar on ``stream``: simulated time, steps/s and ETA (wall-clock).
+
+    On a terminal the line is redrawn (at most ``rate`` times a second); elsewhere one line is
+    printed every ``every`` seconds. Nothing is shown before ``delay`` seconds of wall time.
+    """
+
+    def __init__(self, total_steps: int, duration: float, stream=None, *, tty=None, delay=0.5, rate=10.0, every=5.0):
+        self.stream = stream if stream is not None else sys.stderr
+        self.tty = self.stream.isatty() if tty is None else tty
+        self.total = max(int(total_steps), 1)
+        self.duration = duration
+        self.start = _time.perf_counter()
+        self.delay, self.interval = delay, (1.0 / rate if self.tty else every)
+        self.last = -math.inf
+        self.shown = False
+
+    def line(self, step: int, t: float, now: float) -> str:
+        wall = now - self.start
+        rate = step / wall if wall > 0 else 0.0
+        eta = (self.total - step) / rate if rate > 0 else math.inf
+        frac = step / self.total
+        bar = "#" * int(round(24 * frac))
+        return (f"[{bar:<24}] {100 * frac:5.1f}%  t={t:.4g}/{self.duration:.4g} s  "
+                f"{rate:,.0f} steps/s  ETA {_fmt_seconds(eta)}")
+
+    def update(self, step: int, t: float, force=False):
+        now = _time.perf_counter()
+        if not force and (now - self.start < self.delay or now - self.last < self.interval):
+            return
+        self.last = now
+        self.shown = True
+        text = self.line(step, t, now)
+        self.stream.write(("\r" + text + "\x1b[K") if self.tty else text + "\n")
+        self.stream.flush()
+
+    def finish(self, step: int, t: float):
+        if self.shown:
+            self.update(step, t, force=True)
+            if self.tty:
+                self.stream.write("\n")
+            self.stream.flush()
+
+
+def _fmt_seconds(s: float) -> str:
+    if not math.isfinite(s):
+        return "?"
+    if s < 60:
+        return f"{s:.1f} s"
+    m, s = divmod(int(round(s)), 60)
+    h, m = divmod(m, 60)
+    return f"{h}:{m:02d}:{s:02d}" if h else f"{m}:{s:02d}"
+
+
+# --- the run loop -----------------------------------------------------------------------------
+
+
+def run_scene(name_or_class, out=None, duration=None, dt=None, fps=None, device="cpu", params=None,
+              *, progress=False, recorder=None, up_axis="Z", meters_per_unit=1.0):
+    """Run a scene and return its summary.
+
+    ``name_or_class``: CLI name (``"candy-wrapper"``), module name, path of a ``.py`` file defining
+    ``SCENE``, or a Scene subclass. ``out``: USD file to write (``.usd``/``.usda``/``.usdc``;
+    ``None`` writes nothing), checked for writability before the run. ``duration`` (s), ``dt`` (s),
+    ``fps`` (1/s) default to the scene's own. ``params``: scene parameters (strings are converted
+    like ``--set``). ``progress``: ``True`` for a bar on stderr, or a :class:`Progress`-like
+    factory. ``recorder``: a :class:`~warpskin.recorder.Recorder` to use instead of a USD file.
+
+    Returns ``{"scene", "steps", "frames", "simulated_time", "wall_time", "real_time_factor" (simulated
+    time / wall time), "dt", "fps", "duration", "device", "output", "scene_summary"}``.
+
+    Raises :class:`InputError` for bad names, parameters, times or outputs (before anything runs) and
+    :class:`SimulationError` if the simulation fails mid-run; then the frames recorded so far are kept
+    in ``out`` and the exception carries the partial summary as ``exc.summary``.
+    """
+    name, cls = load_scene(name_or_class)
+    return _run(name, cls, out=out, duration=duration, dt=dt, fps=fps, device=device, params=params,
+                progress=progress, recorder=recorder, up_axis=up_axis, meters_per_unit=meters_per_unit)
+
+
+def _run(name, cls, *, out, duration, dt, fps, device, params, progress, recorder, up_axis, meters_per_unit):
+    from .recorder import Recorder
+
+    params = _check_params(cls, params)
+    duration = _positive("duration", cls.duration if duration is None else duration, allow_zero=True)
+    dt = _positive("dt", cls.dt if dt is None else dt)
+    fps = _positive("fps", cls.fps if fps is None else fps)
+    if out is not None and recorder is not None:
+        raise InputError("give either out or recorder, not both")
+    if out is not None:
+        from .io.usd import check_output
+
+        check_output(out)  # before anything runs
+    if device is not None and str(device) != "cpu":
+        from .device import resolve_device
+
+        resolve_device(device)
+    scene = cls(device=device, **params)
+
+    n_steps = int(math.ceil(duration / dt - 1e-9)) if duration > 0 else 0
+    n_frames_max = int(math.floor(duration * fps + 1e-9)) + 1
+    summary = {"scene": name, "steps": 0, "frames": 0, "simulated_time": 0.0, "wall_time": 0.0,
+               "real_time_factor": None, "dt": dt, "fps": fps, "duration": duration,
+               "device": str(device), "output": str(out) if out is not None else None, "scene_summary": {}}
+
+    if out is not None:
+        from .io.usd import UsdRecorder
+
+        rec = UsdRecorder(out, fps=fps, up_axis=up_axis, meters_per_unit=meters_per_unit)
+    else:
+        rec = recorder if recorder is not None else Recorder()
+
+    bar = None
+    if progress:
+        bar = progress(n_steps, duration) if callable(progress) else Progress(n_steps, duration)
+    t0 = _time.perf_counter()
+    step = 0
+    t = 0.0
+    frames = 0
+    next_frame = 0  # index k of the next frame time k/fps to record
+    started = False
+    failure = None
+    try:
+        scene.time = 0.0
+        scene.setup(rec)
+        started = True
+        scene.record(rec, 0.0)
+        frames, next_frame = 1, 1
+        while step < n_steps:
+            scene.step(dt)
+            step += 1
+            t = step * dt
+            scene.time = t
+            if next_frame < n_frames_max and t >= next_frame / fps - 0.5 * dt - 1e-12 * max(1.0, t):
+                scene.record(rec, t)
+                frames += 1
+                # skip the frame times this step stood for (several when dt > 1/fps)
+                while next_frame < n_frames_max and t >= next_frame / fps - 0.5 * dt - 1e-12 * max(1.0, t):
+                    next_frame += 1
+            if bar is not None:
+                bar.update(step, t)
+    except SimulationError as exc:
+        failure = exc
+    finally:
+        wall = _time.perf_counter() - t0
+        if bar is not None:
+            bar.finish(step, t)
+        if started or not hasattr(rec, "abort"):
+            rec.close()
+        else:
+            rec.abort()  # set-up failed: leave any existing file alone
+    summary.update(steps=step, frames=frames, simulated_time=t, wall_time=wall,
+                   real_time_factor=(t / wall) if wall > 0 else None)
+    try:
+        summary["scene_summary"] = dict(scene.summary() or {})
+    except Exception as exc:  # a summary must not hide the run's own result
+        summary["scene_summary"] = {"summary failed": f"{type(exc).__name__}: {exc}"}
+    if failure is not None:
+        if not started:
+            where = "set-up"
+        elif step == 0:
+            where = "the first frame (t = 0 s)"
+        else:
+            where = f"step {step + 1} (t = {step * dt:.6g} s -> {(step + 1) * dt:.6g} s)"
+        kept = f"; {frames} frame(s) kept in {out}" if out is not None else ""
+        err = SimulationError(f"scene {name} stopped at {where}: {failure}{kept}")
+        err.summary = summary
+        raise err from failure
+    return summary
+
+
+def format_summary(s: dict) -> str:
+    lines = [
+        f"scene:           {s['scene']}",
+        f"steps:           {s['steps']} (dt = {s['dt']:g} s)",
+        f"simulated time:  {s['simulated_time']:.6g} s",
+        f"wall time:       {s['wall_time']:.3f} s",
+        f"real-time factor: {s['real_time_factor']:.3g} (simulated / wall)" if s["real_time_factor"] else "real-time factor: -",
+        f"frames:          {s['frames']} at {s['fps']:g} fps",
+        f"output:          {s['output']}" if s["output"] else "output:          none (use --out FILE.usd to write one)",
+    ]
+    for k, v in s.get("scene_summary", {}).items():
+        lines.append(f"  {k}: {_fmt_value(v)}")
+    return "\n".join(lines)
+
+
+def _fmt_value(v) -> str:
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    return str(v)
+
+
+# --- info ---------------------------------------------------------------------------------------
+
+
+def format_info(info: dict) -> str:
+    fps = info["fps"]
+    lines = [f"file:            {info['path']} ({info['format']})",
+             f"defaultPrim:     {info['default_prim'] or '(none)'}",
+             f"upAxis:          {info['up_axis'] or '(not authored)'}",
+             f"metersPerUnit:   {info['meters_per_unit'] if info['meters_per_unit'] is not None else '(not authored)'}"]
+    tcps = info["time_codes_per_second"]
+    if info["start"] is not None and info["end"] is not None:
+        rate = tcps or fps or 24.0
+        n = int(round(info["end"] - info["start"])) + 1
+        lines.append(f"time codes:      {info['start']:g} .. {info['end']:g} ({n} frames; "
+                     f"{info['start'] / rate:.6g} .. {info['end'] / rate:.6g} s)")
+    else:
+        lines.append("time codes:      (no start/end authored)")
+    lines.append(f"fps:             {fps:g}" if fps else "fps:             (not authored)")
+    lines.append(f"timeCodesPerSec: {tcps:g}" if tcps else "timeCodesPerSec: (not authored)")
+    lines.append("prims:")
+    for p in info["prims"]:
+        extra = []
+        if p["type"] == "Mesh":
+            extra.append(f"{p['points']} vertices, {p['faces']} faces")
+        elif p["type"] == "Points":
+            extra.append(f"up to {p['points']} points")
+            if p.get("primvars"):
+                extra.append("per-point: " + ", ".join(p["primvars"]))
+        elif p["type"] == "BasisCurves":
+            extra.append(f"up to {p['segments']} curves")
+        if p.get("samples"):
+            extra.append(f"{p['samples']} samples")
+        lines.append(f"  {p['path']}  {p['type']}" + (f"  ({'; '.join(extra)})" if extra else ""))
+    lines.append("custom attributes:" if info["custom"] else "custom attributes: none")
+    for c in info["custom"]:
+        lines.append(f"  {c['path']}.{c['name']}  {c['type']}  ({c['samples']} samples)")
+    return "\n".join(lines)
+
+
+# --- command line -------------------------------------------------------------------------------
+
+
+def _cmd_list(args) -> int:
+    scenes = describe_scenes()
+    if not scenes:
+        print("no scenes found in warpskin.scenes")
+        return 0
+    width = max(len(s["name"]) for s in scenes)
+    for s in scenes:
+        if "error" in s:
+            print(f"{s['name']:<{width}}  (cannot be loaded: {s['error']})")
+            continue
+        print(f"{s['name']:<{width}}  {s['description']}")
+        if args.verbose:
+            print(f"{'':<{width}}    duration {s['duration']:g} s, dt {s['dt']:g} s, fps {s['fps']:g}")
+            for k, v in s["params"].items():
+                print(f"{'':<{width}}    --set {k}={v}  ({type(v).__name__})")
+    return 0
+
+
+def _cmd_run(args) -> int:
+    name, cls = load_scene(args.scene)
+    params = parse_sets(cls, args.set)
+    if args.progress:
+        progress = lambda n, d: Progress(n, d, delay=0.0)  # noqa: E731  asked for: show from the start
+    else:
+        progress = sys.stderr.isatty()
+    try:
+        summary = _run(name, cls, out=args.out, duration=args.duration, dt=args.dt, fps=args.fps,
+                       device=args.device, params=params, progress=progress, recorder=None,
+                       up_axis=args.up_axis, meters_per_unit=args.meters_per_unit)
+    except SimulationError as exc:
+        summary = getattr(exc, "summary", None)
+        if summary is not None:
+            print(format_summary(summary))
+        print(f"warpskin: simulation stopped: {exc}", file=sys.stderr)
+        return 1
+    print(format_summary(summary))
+    return 0
+
+
+def _cmd_info(args) -> int:
+    from .io.usd import describe_usd
+
+    print(format_info(describe_usd(args.file)))
+    return 0
+
+
+def add_commands(subparsers):
+    """Register ``list``, ``run`` and ``info`` on the ``warpskin`` command line."""
+    p = subparsers.add_parser("list", help="list the ready scenes", description="List the scenes that 'warpskin run' knows.")
+    p.add_argument("-v", "--verbose", action="store_true", help="also show default times and parameters")
+    p.set_defaults(func=_cmd_list)
+
+    p = subparsers.add_parser(
+        "run", help="run a scene, optionally writing USD",
+        description="Run a scene. SCENE is a name from 'warpskin list' or a .py file defining SCENE.",
+    )
+    p.add_argument("scene", metavar="SCENE")
+    p.add_argument("--out", metavar="FILE.usd", help="write the run as USD (.usd/.usdc binary, .usda text)")
+    p.add_argument("--duration", type=float, metavar="S", help="simulated time in seconds (default: the scene's)")
+    p.add_argument("--dt", type=float, metavar="S", help="time step in seconds (default: the scene's)")
+    p.add_argument("--fps", type=float, metavar="F", help="output frames per second (default: the scene's)")
+    p.add_argument("--device", default="cpu", metavar="DEVICE", help="Warp device: cpu (default) or cuda:0")
+    p.add_argument("--set", action="extend", nargs="+", default=[], metavar="KEY=VALUE",
+                   help="scene parameter (see 'warpskin list -v'); repeatable")
+    p.add_argument("--progress", action="store_true", help="show the progress bar even when stderr is not a terminal")
+    p.add_argument("--up-axis", default="Z", choices=["Y", "Z"], help="up axis declared in the USD (default Z)")
+    p.add_argument("--meters-per-unit", type=float, default=1.0, metavar="M",
+                   help="USD stage unit in metres (default 1; positions are converted)")
+    p.set_defaults(func=_cmd_run)
+
+    p = subparsers.add_parser("info", help="summarise a USD file", description="Print the prims, time range and custom attributes of a USD file.")
+    p.add_argument("file", metavar="FILE.usd")
+    p.set_defaults(func=_cmd_info)
