@@ -459,11 +459,11 @@ def describe_usd(path) -> dict:
         raise InputError(f"cannot read {p}: no such file")
     from pxr import Sdf, Usd, UsdGeom
 
-    try:
-        layer = Sdf.Layer.FindOrOpen(str(p))
+    try:  # anonymous: always read from disk, never a layer cached in this process
+        layer = Sdf.Layer.OpenAsAnonymous(str(p))
         stage = Usd.Stage.Open(layer) if layer else None
     except Exception as exc:  # Tf.ErrorException for files that are not USD
-        raise InputError(f"cannot read {p} as USD: {str(exc).strip().splitlines()[-1] if str(exc).strip() else exc}") from None
+        raise InputError(f"cannot read {p} as USD: {_pxr_message(exc)}") from None
     if stage is None:
         raise InputError(f"cannot read {p} as USD")
     default = stage.GetDefaultPrim()
@@ -516,3 +516,12 @@ def describe_usd(path) -> dict:
                     "samples": attr.GetNumTimeSamples(),
                 })
     return info
+
+
+def _pxr_message(exc) -> str:
+    """The human part of a ``Tf.ErrorException`` ("Error in '...' at line ... : 'message'")."""
+    text = str(exc).strip()
+    i = text.rfind(" : '")
+    if i >= 0:
+        text = text[i + 4:].strip().rstrip("'")
+    return " ".join(text.split()) or type(exc).__name__
