@@ -269,18 +269,22 @@ def _run(name, cls, *, out, duration, dt, fps, device, params, progress, recorde
     next_frame = 0  # index k of the next frame time k/fps to record
     started = False
     failure = None
+    phase = "set-up"
     try:
         scene.time = 0.0
         scene.setup(rec)
         started = True
+        phase = "record"
         scene.record(rec, 0.0)
         frames, next_frame = 1, 1
         while step < n_steps:
+            phase = "step"
             scene.step(dt)
             step += 1
             t = step * dt
             scene.time = t
             if next_frame < n_frames_max and t >= next_frame / fps - 0.5 * dt - 1e-12 * max(1.0, t):
+                phase = "record"
                 scene.record(rec, t)
                 frames += 1
                 # skip the frame times this step stood for (several when dt > 1/fps)
@@ -290,6 +294,8 @@ def _run(name, cls, *, out, duration, dt, fps, device, params, progress, recorde
                 bar.update(step, t)
     except SimulationError as exc:
         failure = exc
+        if phase == "record" and hasattr(rec, "discard_from"):
+            rec.discard_from(t)  # drop the half-written frame: the file holds whole frames only
     finally:
         wall = _time.perf_counter() - t0
         if bar is not None:
@@ -305,10 +311,10 @@ def _run(name, cls, *, out, duration, dt, fps, device, params, progress, recorde
     except Exception as exc:  # a summary must not hide the run's own result
         summary["scene_summary"] = {"summary failed": f"{type(exc).__name__}: {exc}"}
     if failure is not None:
-        if not started:
+        if phase == "set-up":
             where = "set-up"
-        elif step == 0:
-            where = "the first frame (t = 0 s)"
+        elif phase == "record":
+            where = f"recording the frame at t = {t:.6g} s (after step {step})"
         else:
             where = f"step {step + 1} (t = {step * dt:.6g} s -> {(step + 1) * dt:.6g} s)"
         kept = f"; {frames} frame(s) kept in {out}" if out is not None else ""

@@ -106,6 +106,16 @@ class InMemoryRecorder(Recorder):
         t = S.check_time(rel or "<root>", time)
         self.values.setdefault((rel, name), {})[t] = v.copy() if isinstance(v, np.ndarray) else v
 
+    def discard_from(self, time):
+        """Remove every sample at ``time`` or later (a frame left half-written by an error)."""
+        t0 = float(time)
+        for item in self._all().values():
+            for t in [t for t in item["frames"] if t >= t0]:
+                del item["frames"][t]
+        for samples in self.values.values():
+            for t in [t for t in samples if t >= t0]:
+                del samples[t]
+
     def times(self, path: str | None = None) -> list[float]:
         """Sorted sample times of one path (any kind), or of all paths and values together."""
         if path is not None:

@@ -418,6 +418,24 @@ class UsdRecorder(Recorder):
             self._stage = None
             self._items.clear()
 
+    def discard_from(self, time):
+        """Remove every sample at time codes >= round(time * fps) (a frame left half-written by an
+        error), so that the file holds whole frames only."""
+        self._check_open()
+        code = time_code(S.check_time("discard_from", time), self.fps)
+        for prim in self._stage.Traverse():
+            for attr in prim.GetAttributes():
+                for tc in attr.GetTimeSamples():
+                    if tc >= code:
+                        attr.ClearAtTime(tc)
+        if self._last is not None and self._last >= code:
+            self._last = code - 1
+            if self._first > self._last:
+                self._first = self._last = None
+        for item in self._items.values():
+            if item["kind"] == "curves":
+                item["count"] = None
+
     def abort(self):
         """Close without writing: ``path`` keeps whatever it held (nothing, or the last flush)."""
         self._closed = True
@@ -469,7 +487,7 @@ def describe_usd(path) -> dict:
     default = stage.GetDefaultPrim()
     info = {
         "path": str(p),
-        "format": layer.GetFileFormat().formatId,
+        "format": _encoding(p, layer),
         "default_prim": str(default.GetPath()) if default else None,
         "up_axis": str(UsdGeom.GetStageUpAxis(stage)) if stage.HasAuthoredMetadata("upAxis") else None,
         "meters_per_unit": UsdGeom.GetStageMetersPerUnit(stage) if stage.HasAuthoredMetadata("metersPerUnit") else None,
@@ -525,3 +543,14 @@ def _pxr_message(exc) -> str:
     if i >= 0:
         text = text[i + 4:].strip().rstrip("'")
     return " ".join(text.split()) or type(exc).__name__
+
+
+def _encoding(path: Path, layer) -> str:
+    """``"usdc"`` (binary crate) or ``"usda"`` (text), also for ``.usd`` files, from the file's header."""
+    with open(path, "rb") as f:
+        head = f.read(8)
+    if head.startswith(b"PXR-USDC"):
+        return "usdc"
+    if head.startswith(b"#usda"):
+        return "usda"
+    return str(layer.GetFileFormat().formatId)
