@@ -292,10 +292,15 @@ def _run(name, cls, *, out, duration, dt, fps, device, params, progress, recorde
                     next_frame += 1
             if bar is not None:
                 bar.update(step, t)
-    except SimulationError as exc:
-        failure = exc
+    except BaseException as exc:  # noqa: B036  (Ctrl-C too: keep whole frames, then re-raise)
         if phase == "record" and hasattr(rec, "discard_from"):
-            rec.discard_from(t)  # drop the half-written frame: the file holds whole frames only
+            try:
+                rec.discard_from(t)  # drop the half-written frame: the file holds whole frames only
+            except Exception:  # never hide the original error
+                pass
+        if not isinstance(exc, SimulationError):
+            raise
+        failure = exc
     finally:
         wall = _time.perf_counter() - t0
         if bar is not None:
