@@ -245,6 +245,7 @@ def test_error_mid_run_keeps_frames_so_far(tmp_path):
 def test_flushes_keep_the_last_complete_frame_on_disk(tmp_path):
     out = tmp_path / "live.usda"
     rec = UsdRecorder(out, fps=10, flush_interval=1e-9)  # flush at every new frame
+    rec.max_flush_fraction = 1e9  # however long a flush takes on a loaded machine
     rec.add_mesh("skin", TET_POINTS, TET_FACES)
     assert not out.exists()  # nothing before the first complete frame
     for k in range(5):
@@ -261,6 +262,17 @@ def test_flushes_keep_the_last_complete_frame_on_disk(tmp_path):
     assert sorted(os.listdir(tmp_path)) == [out.name]
     stage = open_stage(out)
     assert UsdGeom.Mesh(stage.GetPrimAtPath("/World/skin")).GetPointsAttr().GetTimeSamples() == [0, 1, 2, 3]
+
+
+def test_slow_flushes_are_spaced_out(tmp_path):
+    rec = UsdRecorder(tmp_path / "s.usdc", fps=10, flush_interval=1e-9)
+    rec.add_mesh("skin", TET_POINTS, TET_FACES)
+    rec._export_seconds = 100.0  # as if a flush took 100 s: the next may come only after 1000 s
+    for k in range(4):
+        rec.set_mesh_points("skin", TET_POINTS, k / 10)
+    assert rec.flush_count == 0 and os.listdir(tmp_path) == []
+    rec.close()
+    assert rec.flush_count == 1 and os.listdir(tmp_path) == ["s.usdc"]
 
 
 def test_existing_file_is_replaced_only_on_close(tmp_path):

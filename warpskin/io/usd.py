@@ -79,13 +79,17 @@ class UsdRecorder(Recorder):
     time codes per second), ``up_axis`` (``"Y"`` or ``"Z"``; declared, coordinates are not rotated),
     ``meters_per_unit`` (stage unit in metres; positions are converted), ``root`` (name of the root
     prim, the defaultPrim), ``flush_interval`` (seconds of wall time between rewrites of ``path``
-    with the frames so far; ``None`` writes only on :meth:`close`).
+    with the frames so far, stretched so that flushing takes at most ~10 % of the run's wall time;
+    ``None`` writes only on :meth:`close`).
 
     Raises :class:`InputError` at construction if ``path`` cannot be written. Use as a context
     manager, or call :meth:`close` in a ``finally`` so that a failed run keeps its frames.
     """
 
-    def __init__(self, path, *, fps, up_axis="Z", meters_per_unit=1.0, root="World", flush_interval=30.0):
+    #: flushes are spaced so that they take at most this fraction of the wall time
+    max_flush_fraction = 0.1
+
+    def __init__(self, path, *, fps, up_axis="Z", meters_per_unit=1.0, root="World", flush_interval=10.0):
         self.path = check_output(path)
         self.fps = S.check_positive("UsdRecorder", "fps", fps)
         if str(up_axis).upper() not in ("Y", "Z"):
@@ -105,6 +109,7 @@ class UsdRecorder(Recorder):
         self._last: int | None = None
         self._closed = False
         self._flushed_at = _time.monotonic()
+        self._export_seconds = 0.0  # how long the last export took
         self.flush_count = 0
 
         from pxr import Sdf, Usd, UsdGeom
@@ -182,7 +187,8 @@ class UsdRecorder(Recorder):
             if (
                 self._last is not None
                 and self.flush_interval is not None
-                and _time.monotonic() - self._flushed_at >= self.flush_interval
+                and _time.monotonic() - self._flushed_at
+                >= max(self.flush_interval, self._export_seconds / self.max_flush_fraction)
             ):
                 self.flush()
             self._last = code if self._last is None else max(self._last, code)
@@ -393,6 +399,7 @@ class UsdRecorder(Recorder):
         if self._first is not None:
             stage.SetStartTimeCode(self._first)
             stage.SetEndTimeCode(self._last)
+        started = _time.monotonic()
         try:
             with atomic_path(self.path) as tmp:
                 ok = stage.GetRootLayer().Export(str(tmp))
@@ -405,6 +412,7 @@ class UsdRecorder(Recorder):
         except Exception as exc:  # OSError, or pxr's Tf.ErrorException
             raise InputError(f"cannot write {self.path}: {exc}") from None
         self._flushed_at = _time.monotonic()
+        self._export_seconds = self._flushed_at - started
         self.flush_count += 1
 
     def close(self):
