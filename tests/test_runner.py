@@ -279,6 +279,11 @@ def test_api_parameters():
     assert s["frames"] == 2 and s["dt"] == 0.01 and s["fps"] == 20.0 and s["output"] is None
     with pytest.raises(InputError, match="unknown parameter 'radiuss'"):
         runner.run_scene(OrbitScene, params={"radiuss": 1.0})
+    for bad in ({"particles": 2.5}, {"spin": 1}, {"radius": True}, {"particles": "many"}):
+        with pytest.raises(InputError, match="not a valid"):
+            runner.run_scene(OrbitScene, params=bad)
+    s = runner.run_scene(OrbitScene, params={"radius": 1, "particles": 2.0}, recorder=InMemoryRecorder(), duration=0)
+    assert s["steps"] == 0 and s["frames"] == 1
     with pytest.raises(InputError, match="either out or recorder"):
         runner.run_scene(OrbitScene, out="x.usda", recorder=rec)
 

@@ -192,6 +192,29 @@ def test_file_holds_topology_samples_and_metadata(tmp_path, ext):
     assert compliance_problems(out) == []
 
 
+def test_quaternion_signs_are_kept_continuous(tmp_path):
+    out = tmp_path / "q.usda"
+    angles = np.linspace(0, 4 * math.pi, 9)  # two full turns: the half-angle form flips sign
+    with UsdRecorder(out, fps=8) as rec:
+        rec.add_xform("b")
+        rec.add_points("empty")
+        rec.add_curves("none")
+        for k, a in enumerate(angles):
+            q = np.array([0, 0, math.sin(a / 2), math.cos(a / 2)])
+            rec.set_xform("b", [0, 0, 0], q if k % 2 == 0 else -q, k / 8)
+            rec.set_points("empty", np.zeros((0, 3)), k / 8)
+            rec.set_curves("none", np.zeros((0, 2, 3)), k / 8)
+    stage = open_stage(out)
+    op = UsdGeom.Xformable(stage.GetPrimAtPath("/World/b")).GetOrderedXformOps()[1]
+    qs = [op.Get(k) for k in range(9)]
+    wxyz = np.array([[q.GetReal(), *q.GetImaginary()] for q in qs])
+    assert np.all(np.sum(wxyz[1:] * wxyz[:-1], axis=1) > 0)  # neighbours on the same hemisphere
+    for k, a in enumerate(angles):  # and still the same rotations
+        assert abs(abs(wxyz[k, 0]) - abs(math.cos(a / 2))) < 1e-6 and abs(abs(wxyz[k, 3]) - abs(math.sin(a / 2))) < 1e-6
+    assert len(UsdGeom.Points(stage.GetPrimAtPath("/World/empty")).GetPointsAttr().Get(3)) == 0
+    assert compliance_problems(out) == []
+
+
 def test_units_and_up_axis(tmp_path):
     out = tmp_path / "mm.usda"
     with UsdRecorder(out, fps=10, up_axis="Y", meters_per_unit=0.001, root="Model") as rec:

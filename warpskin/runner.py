@@ -130,7 +130,18 @@ def _check_params(cls, params: dict) -> dict:
     for key, value in (params or {}).items():
         if key not in cls.params:
             parse_sets(cls, [f"{key}=0"])  # raises with suggestions
-        out[key] = cls.convert_param(key, value) if isinstance(value, str) and not isinstance(cls.params[key], str) else value
+        default = cls.params[key]
+        if isinstance(value, str) and not isinstance(default, str):
+            value = cls.convert_param(key, value)
+        elif isinstance(default, bool) or isinstance(value, bool):
+            if not isinstance(value, bool) or not isinstance(default, bool):
+                raise InputError(f"parameter {key}: {value!r} is not a valid {type(default).__name__}")
+        elif isinstance(default, (int, float)) and isinstance(value, (int, float)):
+            cast = type(default)(value)
+            if cast != value:
+                raise InputError(f"parameter {key}: {value!r} is not a valid {type(default).__name__}")
+            value = cast
+        out[key] = value
     return out
 
 

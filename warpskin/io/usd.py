@@ -298,6 +298,10 @@ class UsdRecorder(Recorder):
         rel, item = self._get(path, "xform")
         p, q = S.check_pose(rel, position, quat_xyzw, float(time))
         p = p * self._scale
+        prev = item.get("q")
+        if prev is not None and float(np.dot(prev, q)) < 0.0:
+            q = -q  # same rotation; keeps viewers' interpolation between frames on the short arc
+        item["q"] = q
         code = self._code(rel, time)
         item["translate"].Set(Gf.Vec3d(*map(float, p)), code)
         item["orient"].Set(Gf.Quatf(float(q[3]), float(q[0]), float(q[1]), float(q[2])), code)
