@@ -136,7 +136,8 @@ def test_frames_and_samples_follow_the_analytic_motion(dt, fps, duration):
         np.testing.assert_allclose(rec.meshes["tet"]["frames"][t], TET + orbit_offset(t, 0.2, 2.0), atol=1e-12)
         np.testing.assert_allclose(rec.points["drops"]["frames"][t]["points"], particle_positions(t, 5), atol=1e-12)
     assert s["simulated_time"] == pytest.approx(s["steps"] * dt)
-    assert s["real_time_factor"] == pytest.approx(s["simulated_time"] / s["wall_time"])
+    assert s["real_time_factor"] == pytest.approx(s["simulated_time"] / s["loop_time"])
+    assert s["wall_time"] == pytest.approx(s["setup_time"] + s["loop_time"]) and s["setup_time"] >= 0
     assert s["scene_summary"]["final height"] == pytest.approx(1 - 0.5 * 9.81 * (s["steps"] * dt) ** 2)
 
 
@@ -316,7 +317,9 @@ def test_progress_bar(tmp_path, scenes, capsys):
     bar.finish(200, 2.0)
     assert stream.text.endswith("\n")
     quiet = Tty()
-    runner.Progress(10, 1.0, quiet).update(1, 0.1)  # short runs: nothing before 0.5 s
+    bar = runner.Progress(10, 1.0, quiet)
+    bar.update(1, 0.1)  # short runs: nothing before 0.5 s
+    bar.finish(10, 1.0)
     assert quiet.text == ""
 
 

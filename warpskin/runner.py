@@ -162,10 +162,12 @@ class Progress:
     """A one-line progress bar on ``stream``: simulated time, steps/s and ETA (wall-clock).
 
     On a terminal the line is redrawn (at most ``rate`` times a second); elsewhere one line is
-    printed every ``every`` seconds. Nothing is shown before ``delay`` seconds of wall time.
+    printed every ``every`` seconds. Nothing is shown before ``delay`` seconds of wall time, and
+    runs shorter than that show nothing unless ``always`` (then only the final line).
     """
 
-    def __init__(self, total_steps: int, duration: float, stream=None, *, tty=None, delay=0.5, rate=10.0, every=5.0):
+    def __init__(self, total_steps: int, duration: float, stream=None, *, tty=None, delay=0.5, rate=10.0, every=5.0,
+                 always=False):
         self.stream = stream if stream is not None else sys.stderr
         self.tty = self.stream.isatty() if tty is None else tty
         self.total = max(int(total_steps), 1)
@@ -174,6 +176,7 @@ class Progress:
         self.delay, self.interval = delay, (1.0 / rate if self.tty else every)
         self.last = -math.inf
         self.shown = False
+        self.always = always  # print the final line even for runs too short to show the bar
 
     def line(self, step: int, t: float, now: float) -> str:
         wall = now - self.start
@@ -195,7 +198,7 @@ class Progress:
         self.stream.flush()
 
     def finish(self, step: int, t: float):
-        if self.shown:
+        if self.shown or self.always:
             self.update(step, t, force=True)
             if self.tty:
                 self.stream.write("\n")
@@ -226,8 +229,10 @@ def run_scene(name_or_class, out=None, duration=None, dt=None, fps=None, device=
     like ``--set``). ``progress``: ``True`` for a bar on stderr, or a :class:`Progress`-like
     factory. ``recorder``: a :class:`~warpskin.recorder.Recorder` to use instead of a USD file.
 
-    Returns ``{"scene", "steps", "frames", "simulated_time", "wall_time", "real_time_factor" (simulated
-    time / wall time), "dt", "fps", "duration", "device", "output", "scene_summary"}``.
+    Returns ``{"scene", "steps", "frames", "simulated_time", "wall_time" (s, all of it), "setup_time"
+    (s, in ``scene.setup``), "loop_time" (s, stepping and recording), "real_time_factor" (simulated
+    time / loop time; > 1 is faster than real time), "dt", "fps", "duration", "device", "output",
+    "scene_summary"}``.
 
     Raises :class:`InputError` for bad names, parameters, times or outputs (before anything runs) and
     :class:`SimulationError` if the simulation fails mid-run; then the frames recorded so far are kept
@@ -255,20 +260,24 @@ def _run(name, cls, *, out, duration, dt, fps, device, params, progress, recorde
         from .device import resolve_device
 
         resolve_device(device)
-    scene = cls(device=device, **params)
+    if out is not None:  # created before the scene (cheap, writes nothing) so that bad options fail fast
+        from .io.usd import UsdRecorder
+
+        rec = UsdRecorder(out, fps=fps, up_axis=up_axis, meters_per_unit=meters_per_unit)
+    else:
+        rec = recorder if recorder is not None else Recorder()
+    try:
+        scene = cls(device=device, **params)
+    except BaseException:
+        if hasattr(rec, "abort"):
+            rec.abort()
+        raise
 
     n_steps = int(math.ceil(duration / dt - 1e-9)) if duration > 0 else 0
     n_frames_max = int(math.floor(duration * fps + 1e-9)) + 1
     summary = {"scene": name, "steps": 0, "frames": 0, "simulated_time": 0.0, "wall_time": 0.0,
                "real_time_factor": None, "dt": dt, "fps": fps, "duration": duration,
                "device": str(device), "output": str(out) if out is not None else None, "scene_summary": {}}
-
-    if out is not None:
-        from .io.usd import UsdRecorder
-
-        rec = UsdRecorder(out, fps=fps, up_axis=up_axis, meters_per_unit=meters_per_unit)
-    else:
-        rec = recorder if recorder is not None else Recorder()
 
     bar = None
     if progress:
@@ -279,12 +288,14 @@ def _run(name, cls, *, out, duration, dt, fps, device, params, progress, recorde
     frames = 0
     next_frame = 0  # index k of the next frame time k/fps to record
     started = False
+    t_setup = None
     failure = None
     phase = "set-up"
     try:
         scene.time = 0.0
         scene.setup(rec)
         started = True
+        t_setup = _time.perf_counter()
         phase = "record"
         scene.record(rec, 0.0)
         frames, next_frame = 1, 1
@@ -320,8 +331,10 @@ def _run(name, cls, *, out, duration, dt, fps, device, params, progress, recorde
             rec.close()
         else:
             rec.abort()  # set-up failed: leave any existing file alone
-    summary.update(steps=step, frames=frames, simulated_time=t, wall_time=wall,
-                   real_time_factor=(t / wall) if wall > 0 else None)
+    setup_time = (t_setup - t0) if t_setup is not None else wall
+    loop_time = wall - setup_time
+    summary.update(steps=step, frames=frames, simulated_time=t, wall_time=wall, setup_time=setup_time,
+                   loop_time=loop_time, real_time_factor=(t / loop_time) if loop_time > 0 and step else None)
     try:
         summary["scene_summary"] = dict(scene.summary() or {})
     except Exception as exc:  # a summary must not hide the run's own result
@@ -345,8 +358,9 @@ def format_summary(s: dict) -> str:
         f"scene:           {s['scene']}",
         f"steps:           {s['steps']} (dt = {s['dt']:g} s)",
         f"simulated time:  {s['simulated_time']:.6g} s",
-        f"wall time:       {s['wall_time']:.3f} s",
-        f"real-time factor: {s['real_time_factor']:.3g} (simulated / wall)" if s["real_time_factor"] else "real-time factor: -",
+        f"wall time:       {s['wall_time']:.3f} s (set-up {s['setup_time']:.3f} s, steps and frames {s['loop_time']:.3f} s)",
+        (f"real-time factor: {s['real_time_factor']:.3g} (simulated time / time stepping)" if s["real_time_factor"]
+         else "real-time factor: -"),
         f"frames:          {s['frames']} at {s['fps']:g} fps",
         f"output:          {s['output']}" if s["output"] else "output:          none (use --out FILE.usd to write one)",
     ]
@@ -425,7 +439,7 @@ def _cmd_run(args) -> int:
     name, cls = load_scene(args.scene)
     params = parse_sets(cls, args.set)
     if args.progress:
-        progress = lambda n, d: Progress(n, d, delay=0.0)  # noqa: E731  asked for: show from the start
+        progress = lambda n, d: Progress(n, d, delay=0.2, always=True)  # noqa: E731  asked for: always show
     else:
         progress = sys.stderr.isatty()
     try:
