@@ -350,3 +350,38 @@ def test_nan_while_recording_drops_the_half_written_frame(tmp_path, ext):
     assert stage.GetEndTimeCode() == 4
     assert UsdGeom.Mesh(stage.GetPrimAtPath("/World/tet")).GetPointsAttr().GetTimeSamples() == [0, 1, 2, 3, 4]
     assert UsdGeom.Points(stage.GetPrimAtPath("/World/drops")).GetPointsAttr().GetTimeSamples() == [0, 1, 2, 3, 4]
+
+
+def test_sigterm_keeps_the_frames_so_far(tmp_path):
+    """A run killed with SIGTERM (a job scheduler's timeout) closes its file with whole frames."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "long.usdc"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "warpskin.cli", "run", HERE, "--out", str(out), "--duration", "1e6", "--dt", "1e-3",
+         "--progress"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    try:
+        first = proc.stderr.readline()  # the first progress line: the loop is running
+        assert "steps/s" in first, first + proc.communicate()[1]
+        time.sleep(0.5)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 128 + signal.SIGTERM, err
+    assert "SIGTERM" in err and "Traceback" not in err
+    assert sorted(os.listdir(tmp_path)) == [out.name]
+    stage = open_stage(out)
+    end = int(stage.GetEndTimeCode())
+    assert end > 0
+    for path in ("/World/tet", "/World/drops"):
+        attr = UsdGeom.PointBased(stage.GetPrimAtPath(path)).GetPointsAttr()
+        assert attr.GetTimeSamples() == list(range(end + 1))
+    np.testing.assert_allclose(np.array(UsdGeom.Mesh(stage.GetPrimAtPath("/World/tet")).GetPointsAttr().Get(end)),
+                               TET + orbit_offset(end / 20, 0.3, 2.0), atol=2e-6 * max(1, end / 20))

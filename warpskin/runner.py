@@ -18,6 +18,7 @@ import importlib
 import importlib.util
 import math
 import pkgutil
+import signal
 import sys
 import time as _time
 from pathlib import Path
@@ -442,6 +443,7 @@ def _cmd_run(args) -> int:
         progress = lambda n, d: Progress(n, d, delay=0.2, always=True)  # noqa: E731  asked for: always show
     else:
         progress = sys.stderr.isatty()
+    previous = _terminate_as_exit()
     try:
         summary = _run(name, cls, out=args.out, duration=args.duration, dt=args.dt, fps=args.fps,
                        device=args.device, params=params, progress=progress, recorder=None,
@@ -452,8 +454,25 @@ def _cmd_run(args) -> int:
             print(format_summary(summary))
         print(f"warpskin: simulation stopped: {exc}", file=sys.stderr)
         return 1
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
     print(format_summary(summary))
     return 0
+
+
+def _terminate_as_exit():
+    """Turn SIGTERM (``kill``, job schedulers) into SystemExit(143), so that the run's ``finally``
+    closes the USD file with the frames so far. Returns the previous handler (None if not set)."""
+
+    def handler(signum, frame):
+        print("warpskin: terminated (SIGTERM); keeping the frames recorded so far", file=sys.stderr)
+        raise SystemExit(128 + signum)
+
+    try:
+        return signal.signal(signal.SIGTERM, handler)
+    except (ValueError, OSError, AttributeError):  # not the main thread, or no SIGTERM here
+        return None
 
 
 def _cmd_info(args) -> int:
