@@ -386,6 +386,23 @@ def test_bad_input_is_rejected_naming_the_path(tmp_path, make):
     rec.close()
 
 
+def test_point_value_type_changes(tmp_path):
+    rec = UsdRecorder(tmp_path / "pv.usda", fps=10)
+    rec.add_points("p")
+    rec.set_points("p", np.zeros((2, 3)), 0.0, a=np.array([1, 2]), b=np.zeros((2, 3)))
+    with pytest.raises(InputError, match="'a' changed type"):
+        rec.set_points("p", np.ones((2, 3)), 0.1, a=np.array([1.5, 2.0]))
+    with pytest.raises(InputError, match="'b' changed type or width"):
+        rec.set_points("p", np.ones((2, 3)), 0.1, b=np.zeros((2, 2)))
+    rec.set_points("p", np.ones((2, 3)), 0.2, a=np.array([3, 4]), b=np.ones((2, 3), dtype=np.int32))
+    rec.close()
+    stage = open_stage(tmp_path / "pv.usda")
+    pts = UsdGeom.Points(stage.GetPrimAtPath("/World/p"))
+    assert pts.GetPointsAttr().GetTimeSamples() == [0, 2]  # the rejected frame left nothing behind
+    b = UsdGeom.PrimvarsAPI(pts.GetPrim()).GetPrimvar("b")
+    assert str(b.GetTypeName()) == "float3[]" and np.array(b.Get(2)).tolist() == [[1, 1, 1], [1, 1, 1]]
+
+
 def test_value_type_changes(tmp_path):
     rec = UsdRecorder(tmp_path / "v.usda", fps=10)
     rec.set_value("", "a", 1, 0.0)

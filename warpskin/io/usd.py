@@ -312,6 +312,15 @@ class UsdRecorder(Recorder):
         rel, item = self._get(path, "points")
         pts = S.check_points(rel, points, time=float(time)) * self._scale
         vals = S.check_point_values(rel, values, len(pts), float(time))
+        kinds = {}  # every check before the first sample is authored: no half-written frames
+        for name, a in vals.items():
+            kind = ("int" if a.dtype.kind in "biu" else "float", 1 if a.ndim == 1 else a.shape[1])
+            if name in item["primvars"]:
+                first = item["primvars"][name][1]
+                if first[1] != kind[1] or (first[0] == "int" and kind[0] == "float"):
+                    raise InputError(f"{rel}: per-point value {name!r} changed type or width at t={float(time):g} s")
+                kind = first  # ints into a float primvar are fine
+            kinds[name] = kind
         code = self._code(rel, time)
         prim = item["prim"]
         prim.GetPointsAttr().Set(self._vec3f(pts), code)
@@ -319,20 +328,13 @@ class UsdRecorder(Recorder):
         prim.GetExtentAttr().Set(self._extent(pts, 0.5 * item["width"]), code)
         api = UsdGeom.PrimvarsAPI(prim.GetPrim())
         for name, a in vals.items():
-            kind = ("int" if a.dtype.kind in "biu" else "float", 1 if a.ndim == 1 else a.shape[1])
-            pv = item["primvars"].get(name)
-            if pv is None:
-                base, k = kind
+            base, k = kinds[name]
+            if name not in item["primvars"]:
                 tname = {"float": "Float", "int": "Int"}[base] + ("" if k == 1 else str(k)) + "Array"
                 pv = api.CreatePrimvar(name, getattr(Sdf.ValueTypeNames, tname), UsdGeom.Tokens.vertex)
-                item["primvars"][name] = (pv, kind)
-            else:
-                pv, first = pv
-                if first[1] != kind[1] or (first[0] == "int" and kind[0] == "float"):
-                    raise InputError(f"{rel}: per-point value {name!r} changed type or width at t={float(time):g} s")
-                kind = first
-            a = a.astype(np.int32 if kind[0] == "int" else np.float32)
-            pv.Set(_vt_array(a), code)
+                item["primvars"][name] = (pv, kinds[name])
+            pv = item["primvars"][name][0]
+            pv.Set(_vt_array(a.astype(np.int32 if base == "int" else np.float32)), code)
 
     def set_curves(self, path, segments, time):
         from pxr import Vt
