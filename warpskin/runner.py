@@ -12,7 +12,6 @@ its USD time code is round(t·fps) = k whenever dt ≤ 1/fps. When dt > 1/fps ev
 
 from __future__ import annotations
 
-import argparse
 import difflib
 import importlib
 import importlib.util
