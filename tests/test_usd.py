@@ -460,6 +460,14 @@ def test_describe_usd(tmp_path):
     custom = {(c["path"], c["name"]): c for c in info["custom"]}
     assert custom[("/World/skin", "warpskin:activation")]["samples"] == 4
     assert custom[("/World", "warpskin:leaks")]["type"] == "int64"
+    foreign = tmp_path / "foreign.usda"  # a file from elsewhere, without any of our metadata
+    stage = Usd.Stage.CreateNew(str(foreign))
+    UsdGeom.Sphere.Define(stage, "/a/b")
+    stage.GetRootLayer().Save()
+    del stage
+    info = describe_usd(foreign)
+    assert info["default_prim"] is None and info["fps"] is None and info["start"] is None and info["up_axis"] is None
+    assert [(p["path"], p["type"], p["samples"]) for p in info["prims"]] == [("/a", "-", 0), ("/a/b", "Sphere", 0)]
     (tmp_path / "junk.usda").write_text("#usda 1.0\n(garbage")
     with pytest.raises(InputError, match="junk.usda"):
         describe_usd(tmp_path / "junk.usda")
