@@ -212,6 +212,15 @@ def test_cli_info(tmp_path, scenes, capsys):
     assert "/World/drops  Points  (up to 5 points; per-point: speed; 11 samples)" in text
     assert "/World/force  BasisCurves  (up to 1 curves; 11 samples)" in text
     assert "/World/tet.warpskin:phase  double  (11 samples)" in text
+    import json
+
+    assert main(["info", str(out), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["end"] == 10 and {"path": "/World/tet", "type": "Mesh", "points": 4, "faces": 4, "samples": 11} in info["prims"]
+    assert main(["run", "orbit", "--json", "--duration", "0.1"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["steps"] == 10 and summary["frames"] == 3 and summary["error"] is None
+    assert summary["scene_summary"]["label"] == "x"
 
 
 def one_line_error(capsys, argv, code=2):
@@ -255,6 +264,12 @@ def test_simulation_error_keeps_the_frames_so_far(tmp_path, scenes, capsys):
     pts = UsdGeom.Mesh(stage.GetPrimAtPath("/World/tet")).GetPointsAttr()
     assert pts.GetTimeSamples() == list(range(7))
     np.testing.assert_allclose(np.array(pts.Get(6)), TET + orbit_offset(0.06, 0.3, 2.0), atol=1e-7)
+    import json
+
+    assert main(["run", "failing-scene", "--json", "--set", "fail_step=4"]) == 1
+    cap = capsys.readouterr()
+    summary = json.loads(cap.out)
+    assert summary["steps"] == 3 and "stopped at step 4" in summary["error"] and "stopped at step 4" in cap.err
     # the Python API raises, with the partial summary attached
     with pytest.raises(SimulationError) as info:
         runner.run_scene(FailingScene, params={"fail_step": 3}, recorder=InMemoryRecorder())

@@ -450,14 +450,23 @@ def _cmd_run(args) -> int:
     except SimulationError as exc:
         summary = getattr(exc, "summary", None)
         if summary is not None:
-            print(format_summary(summary))
+            _print_summary(summary, args.json, error=str(exc))
         print(f"warpskin: simulation stopped: {exc}", file=sys.stderr)
         return 1
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
-    print(format_summary(summary))
+    _print_summary(summary, args.json)
     return 0
+
+
+def _print_summary(summary: dict, as_json: bool, error=None):
+    if as_json:
+        import json
+
+        print(json.dumps({**summary, "error": error}, indent=2, default=str))
+    else:
+        print(format_summary(summary))
 
 
 def _terminate_as_exit():
@@ -477,7 +486,13 @@ def _terminate_as_exit():
 def _cmd_info(args) -> int:
     from .io.usd import describe_usd
 
-    print(format_info(describe_usd(args.file)))
+    info = describe_usd(args.file)
+    if args.json:
+        import json
+
+        print(json.dumps(info, indent=2))
+    else:
+        print(format_info(info))
     return 0
 
 
@@ -503,8 +518,10 @@ def add_commands(subparsers):
     p.add_argument("--up-axis", default="Z", choices=["Y", "Z"], help="up axis declared in the USD (default Z)")
     p.add_argument("--meters-per-unit", type=float, default=1.0, metavar="M",
                    help="USD stage unit in metres (default 1; positions are converted)")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(func=_cmd_run)
 
     p = subparsers.add_parser("info", help="summarise a USD file", description="Print the prims, time range and custom attributes of a USD file.")
     p.add_argument("file", metavar="FILE.usd")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON (see describe_usd)")
     p.set_defaults(func=_cmd_info)
