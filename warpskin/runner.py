@@ -230,7 +230,7 @@ def run_scene(name_or_class, out=None, duration=None, dt=None, fps=None, device=
     factory. ``recorder``: a :class:`~warpskin.recorder.Recorder` to use instead of a USD file.
 
     Returns ``{"scene", "steps", "frames", "simulated_time", "wall_time" (s, all of it), "setup_time"
-    (s, in ``scene.setup``), "loop_time" (s, stepping and recording), "real_time_factor" (simulated
+    (s, building the scene and ``scene.setup``), "loop_time" (s, stepping and recording), "real_time_factor" (simulated
     time / loop time; > 1 is faster than real time), "dt", "fps", "duration", "device", "output",
     "scene_summary"}``.
 
@@ -266,6 +266,7 @@ def _run(name, cls, *, out, duration, dt, fps, device, params, progress, recorde
         rec = UsdRecorder(out, fps=fps, up_axis=up_axis, meters_per_unit=meters_per_unit)
     else:
         rec = recorder if recorder is not None else Recorder()
+    t0 = _time.perf_counter()  # set-up time counts building the scene (meshes, weights, kernels) too
     try:
         scene = cls(device=device, **params)
     except BaseException:
@@ -282,7 +283,6 @@ def _run(name, cls, *, out, duration, dt, fps, device, params, progress, recorde
     bar = None
     if progress:
         bar = progress(n_steps, duration) if callable(progress) else Progress(n_steps, duration)
-    t0 = _time.perf_counter()
     step = 0
     t = 0.0
     frames = 0
