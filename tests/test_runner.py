@@ -179,6 +179,16 @@ def test_cli_run_of_a_scene_file(tmp_path, capsys):
     assert stage.GetEndTimeCode() == 2  # 0.1 s at the scene's 20 fps
 
 
+def test_bad_scene_files(tmp_path, capsys):
+    (tmp_path / "syntax.py").write_text("SCENE = (\n")
+    (tmp_path / "noscene.py").write_text("X = 1\n")
+    (tmp_path / "imports.py").write_text("import warpskin_no_such_module\n")
+    assert "syntax.py, line" in one_line_error(capsys, ["run", str(tmp_path / "syntax.py")])
+    assert "does not define SCENE" in one_line_error(capsys, ["run", str(tmp_path / "noscene.py")])
+    assert "warpskin_no_such_module" in one_line_error(capsys, ["run", str(tmp_path / "imports.py")])
+    assert "does not exist" in one_line_error(capsys, ["run", str(tmp_path / "none.py")])
+
+
 def test_cli_list(scenes, capsys):
     assert main(["list"]) == 0
     out = capsys.readouterr().out.splitlines()

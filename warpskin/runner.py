@@ -54,7 +54,12 @@ def _load_file(path: Path):
         raise InputError(f"cannot load scene file {path}")
     module = importlib.util.module_from_spec(spec)
     sys.modules[name] = module  # dataclasses and pickling look modules up by name
-    spec.loader.exec_module(module)
+    try:
+        spec.loader.exec_module(module)
+    except SyntaxError as exc:
+        raise InputError(f"scene file {path}, line {exc.lineno}: {exc.msg}") from None
+    except ImportError as exc:
+        raise InputError(f"scene file {path}: {exc}") from None
     return _scene_class(module, str(path))
 
 
@@ -222,7 +227,7 @@ def run_scene(name_or_class, out=None, duration=None, dt=None, fps=None, device=
               *, progress=False, recorder=None, up_axis="Z", meters_per_unit=1.0):
     """Run a scene and return its summary.
 
-    ``name_or_class``: CLI name (``"candy-wrapper"``), module name, path of a ``.py`` file defining
+    ``name_or_class``: CLI name (``"candy-wrapper"``), module name (``"candy_wrapper"``), path of a ``.py`` file defining
     ``SCENE``, or a Scene subclass. ``out``: USD file to write (``.usd``/``.usda``/``.usdc``;
     ``None`` writes nothing), checked for writability before the run. ``duration`` (s), ``dt`` (s),
     ``fps`` (1/s) default to the scene's own. ``params``: scene parameters (strings are converted
