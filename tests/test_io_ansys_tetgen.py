@@ -202,3 +202,20 @@ def test_cell_volume_decompositions_agree_with_hex_split():
     R, _ = np.linalg.qr(rng.normal(size=(3, 3)))
     R *= np.sign(np.linalg.det(R))
     assert cell_volumes(w @ R.T, np.arange(6)[None], "wedge")[0] == pytest.approx(1.5)
+
+
+def test_trilinear_hex_volume_of_warped_cube():
+    # lift node 6 of the unit cube by h: x = X + h·ξη ζ e_z on [0,1]³, det J = 1 + h ξ η → V = 1 + h/4
+    from warpskin.io.volume import hex_jacobian_dets, hex_volumes, hex_volumes_trilinear
+
+    h = 0.6
+    P = CUBE.copy()
+    P[6, 2] += h
+    H = np.arange(8)[None]
+    assert hex_volumes_trilinear(P, H)[0] == pytest.approx(1 + h / 4, rel=1e-13)
+    # renumbering the same element (start from another corner) leaves the exact volume unchanged,
+    # but changes the 6-tet value (different diagonal)
+    H2 = np.array([[1, 2, 3, 0, 5, 6, 7, 4]])
+    assert hex_volumes_trilinear(P, H2)[0] == pytest.approx(1 + h / 4, rel=1e-13)
+    assert abs(hex_volumes(P, H)[0] - hex_volumes(P, H2)[0]) > 1e-3
+    assert (hex_jacobian_dets(P, H) > 0).all()

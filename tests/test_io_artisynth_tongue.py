@@ -45,8 +45,8 @@ def test_hexes_positive_and_rest_volume(tongue):
     assert (v > 0).all()
     assert (tongue.hex_volumes(tongue.node_file_points) > 0).all()
     assert v.sum() * 1e9 == pytest.approx(102298, abs=1)  # mm³
-    # independent check: the trilinear hex volume by 2x2x2 Gauss quadrature of det J is close
-    # to the 6-tet value (they differ only for warped faces)
+    # independent check: the trilinear hex volume by 2x2x2 Gauss quadrature of det J, written out
+    # here, equals the loader's "trilinear" method and is close to the 6-tet total
     g = np.array([-1, 1]) / np.sqrt(3)
     sgn = np.array([[-1, -1, -1], [1, -1, -1], [1, 1, -1], [-1, 1, -1], [-1, -1, 1], [1, -1, 1], [1, 1, 1], [-1, 1, 1]])
     X = tongue.rest_points[tongue.hexes]  # (740, 8, 3)
@@ -61,7 +61,8 @@ def test_hexes_positive_and_rest_volume(tongue):
                     dN[k] = sgn[k] * np.array([f[1] * f[2], f[0] * f[2], f[0] * f[1]]) / 8
                 vg += np.linalg.det(np.einsum("eki,kj->eij", X, dN))
     assert (vg > 0).all()
-    assert vg.sum() == pytest.approx(v.sum(), rel=0.01)
+    np.testing.assert_allclose(tongue.hex_volumes(method="trilinear"), vg, rtol=1e-12)
+    assert vg.sum() == pytest.approx(v.sum(), rel=1e-4)
     # symmetry: elements 371-740 mirror 1-370 about y = 0
     c = tongue.rest_points[tongue.hexes].mean(1)
     assert (c[:370, 1] < 0).all() and (c[370:, 1] > 0).all()

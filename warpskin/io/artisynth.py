@@ -19,7 +19,7 @@ import numpy as np
 from ..errors import InputError
 from .ansys import read_ansys
 from .apdl import read_create_muscles, read_fibers
-from .volume import hex_volumes
+from .volume import hex_volumes, hex_volumes_trilinear
 
 #: ANSYS nodes that stand for the two styloid points in Fibers.mac → ArtiSynth node index
 STYLOID_FIBRE_NODES = {4042: 946, 4037: 947}
@@ -172,9 +172,17 @@ class Tongue:
                 return e
         raise InputError(f"no tongue exciter named {name!r}; exciters are {[e.name for e in self.exciters]}")
 
-    def hex_volumes(self, points: np.ndarray | None = None) -> np.ndarray:
-        """Signed hex volumes (740,) in m³ (6-tet decomposition) at ``points`` (default: rest)."""
-        return hex_volumes(self.rest_points if points is None else points, self.hexes)
+    def hex_volumes(self, points: np.ndarray | None = None, method: str = "tets") -> np.ndarray:
+        """Signed hex volumes (740,) in m³ at ``points`` (default: rest): ``method="tets"`` the 6-tet
+        decomposition about the 0–6 diagonal (the README's figures), ``"trilinear"`` the exact volume
+        of the trilinear element (what FEM quadrature integrates; differs by up to 21 % per element
+        here because many hexes are warped, 0.006 % in total)."""
+        p = self.rest_points if points is None else points
+        if method == "tets":
+            return hex_volumes(p, self.hexes)
+        if method == "trilinear":
+            return hex_volumes_trilinear(p, self.hexes)
+        raise InputError(f"volume method must be 'tets' or 'trilinear', got {method!r}")
 
 
 # --- small text files ----------------------------------------------------------------------------
@@ -405,3 +413,47 @@ def load_tongue(folder, *, exciter_files: bool = True) -> Tongue:
         element_ids=eids, styloid_nodes=np.array([n_mesh, n_mesh + 1], np.int32), jaw_nodes=jaw,
         hyoid_nodes=hyoid, bundles=bundles, exciters=exciters, folder=folder,
     )
+
+
+def segment_max_forces(tongue: Tongue, points: np.ndarray | None = None, volume_method: str = "trilinear"):
+    """Maximum force (N) of every fibre segment, distributed as ArtiSynth's ``setVolumeDepMaxForce``
+    with scaleByFascicle (README 4.6).
+
+    For each segment, V is the total volume of the bundle's elements that contain both end nodes,
+    or, if there are none, the mean volume of the bundle's elements that contain the first node;
+    forces ∝ V are then scaled so that the sum over fascicles of each fascicle's largest segment
+    force equals the bundle's ``max_force``. Element volumes are taken at ``points`` (default rest)
+    with ``volume_method`` ("trilinear": exact element volumes as FEM quadrature gives them, the
+    default; "tets": 6-tet decomposition). Returns (list of (s_b,) float64 arrays in N, list of
+    (s_b,) bool "used the fallback").
+    """
+    vol = tongue.hex_volumes(points, method=volume_method)
+    forces, fallback = [], []
+    for b in tongue.bundles:
+        elems = tongue.hexes[b.elements]  # (k, 8)
+        f = np.empty(len(b.segments))
+        fb = np.zeros(len(b.segments), bool)
+        for s, (n0, n1) in enumerate(b.segments):
+            has0 = (elems == n0).any(1)
+            both = has0 & (elems == n1).any(1)
+            if both.any():
+                f[s] = vol[b.elements[both]].sum()
+            elif has0.any():
+                f[s] = vol[b.elements[has0]].mean()
+                fb[s] = True
+            else:
+                raise InputError(f"bundle {b.name}: fibre segment {s} (nodes {n0}, {n1}) touches none of"
+                                 " the bundle's elements; cannot distribute its maximum force")
+        peak = sum(f[b.segment_fascicle == j].max() for j in range(len(b.fascicles)))
+        forces.append(f * (b.max_force / peak))
+        fallback.append(fb)
+    return forces, fallback
+
+
+# the rest of the data folder (rigid meshes, skin, centreline, soft palate, probes)
+from .artisynth_airway import (  # noqa: E402,F401
+    CENTRELINE_ANGLES_DEG, JAW_REST_ROTATION, JAW_REST_TRANSLATION, RIGID_MESH_FILES, SKIN_DEMO_MASTERS,
+    XSECTION_DEMO_MASTERS, NumericProbe, RigidMesh, SoftPalate, SoftPalateMaterial, airway_centreline,
+    centreline_planes, jaw_rest_transform, load_airway_skin, load_rigid_meshes, load_soft_palate,
+    read_numeric_probe, read_posture_bin,
+)

@@ -72,6 +72,36 @@ def hex_volumes(points: np.ndarray, hexes: np.ndarray) -> np.ndarray:
     return cell_volumes(points, hexes, "hexahedron")
 
 
+_HEX_SIGNS = np.array([[-1, -1, -1], [1, -1, -1], [1, 1, -1], [-1, 1, -1], [-1, -1, 1], [1, -1, 1], [1, 1, 1], [-1, 1, 1]], float)
+
+
+def _hex_shape_gradients() -> np.ndarray:
+    """(8 Gauss points, 8 nodes, 3) derivatives of the trilinear shape functions at the 2×2×2 points."""
+    g = 1.0 / np.sqrt(3.0)
+    pts = _HEX_SIGNS * g  # the 8 Gauss points in the same sign pattern
+    f = 1.0 + pts[:, None, :] * _HEX_SIGNS[None, :, :]  # (8, 8, 3): 1 + s_k ξ
+    dN = np.empty((8, 8, 3))
+    dN[..., 0] = _HEX_SIGNS[None, :, 0] * f[..., 1] * f[..., 2] / 8.0
+    dN[..., 1] = _HEX_SIGNS[None, :, 1] * f[..., 0] * f[..., 2] / 8.0
+    dN[..., 2] = _HEX_SIGNS[None, :, 2] * f[..., 0] * f[..., 1] / 8.0
+    return dN
+
+
+def hex_jacobian_dets(points: np.ndarray, hexes: np.ndarray) -> np.ndarray:
+    """det J (k, 8) of the trilinear map of VTK-ordered hexahedra at the 2×2×2 Gauss points
+    (reference cube [−1, 1]³; each point has weight 1). Positive everywhere for a valid element."""
+    X = np.asarray(points, dtype=np.float64)[np.asarray(hexes)]  # (k, 8, 3)
+    J = np.einsum("eki,gkj->egij", X, _hex_shape_gradients())
+    return np.linalg.det(J)
+
+
+def hex_volumes_trilinear(points: np.ndarray, hexes: np.ndarray) -> np.ndarray:
+    """Exact volumes (k,) of trilinear hexahedra (2×2×2 Gauss quadrature of det J, exact because
+    det J has degree ≤ 2 in each reference coordinate). Unlike the 6-tet value this does not depend
+    on the node numbering of a warped element."""
+    return hex_jacobian_dets(points, hexes).sum(axis=1)
+
+
 def flip_cells(cells: np.ndarray, cell_type: str) -> np.ndarray:
     """The mirrored node order of each cell (negates every signed volume)."""
     return np.asarray(cells)[:, _FLIP[cell_type]]
