@@ -186,3 +186,40 @@ def test_tongue_folder_errors(tmp_path, airway_data):
         load_tongue(dst)
     with pytest.raises(InputError, match="not found"):
         load_tongue(tmp_path / "nowhere")
+
+
+def test_exciter_matrices_and_jacobians(tongue):
+    from warpskin.io.artisynth import exciter_matrices
+    from warpskin.io.volume import hex_jacobian_dets
+
+    M = exciter_matrices(tongue)
+    B, F, E, so = M["bundle"], M["fibre"], M["element"], M["segment_offsets"]
+    assert B.shape == (21, 26) and F.shape == (1574, 26) and E.shape == (874, 26)
+    # bilateral exciter k drives bundles (2k, 2k+1) with gain 1; SL drives bundle 20 only
+    ref = np.zeros((21, 26))
+    for k in range(10):
+        ref[2 * k, k] = ref[2 * k + 1, k] = 1
+    ref[20, 10] = 1
+    assert np.array_equal(B, ref)
+    assert F[:, 0].sum() == 256  # GGP: 128 + 128 segments
+    j = [e.name for e in tongue.exciters].index("SL_L")
+    rows = np.nonzero(F[:, j])[0]
+    assert np.array_equal(rows, so[20] + np.arange(108))
+    # overlap of SL_L and SL_R: the midline fascicles 10-11 (fibres 90-107)
+    k = [e.name for e in tongue.exciters].index("SL_R")
+    assert np.array_equal(np.nonzero(F[:, j] * F[:, k])[0], so[20] + np.arange(90, 108))
+    # element-descriptor exciters reach no fibre
+    assert F[:, 11:].sum() == 216
+    # every hex of the rest mesh has a positive Jacobian at all 8 Gauss points
+    assert (hex_jacobian_dets(tongue.rest_points, tongue.hexes) > 0).all()
+
+
+def test_load_airway(airway_data):
+    from warpskin.io.artisynth import load_airway
+
+    a = load_airway(airway_data, demo="xsection")
+    assert a.soft_palate is None and "palate" in a.rigid and "pharynx" not in a.rigid
+    assert a.skin_masters == ["tongue", "maxilla", "jaw", "palate", "face"]
+    assert len(a.skin.points) == 8064 and a.centreline.shape == (11, 3)
+    with pytest.raises(InputError, match="demo"):
+        load_airway(airway_data, demo="other")

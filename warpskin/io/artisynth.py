@@ -450,6 +450,64 @@ def segment_max_forces(tongue: Tongue, points: np.ndarray | None = None, volume_
     return forces, fallback
 
 
+def exciter_matrices(tongue: Tongue):
+    """Linear maps from exciter values u (n_exciters,) to what they drive, as dense float64 arrays.
+
+    Returns a dict with ``"bundle"`` (n_bundles, n_exciters): gain of each exciter on each whole
+    bundle; ``"fibre"`` (n_segments, n_exciters): gain on each fibre segment, with segments of all
+    bundles stacked in bundle order (offsets in ``"segment_offsets"`` (n_bundles + 1,)), counting
+    both direct fibre targets and whole-bundle targets; ``"element"`` (n_descriptors, n_exciters):
+    gain on each element descriptor, stacked likewise (offsets ``"element_offsets"``), counting
+    direct and whole-bundle targets. How excitations combine (ArtiSynth sums them and clamps the
+    net excitation to [0, 1]) is the simulator's business.
+    """
+    nb, ne = len(tongue.bundles), len(tongue.exciters)
+    so = np.concatenate([[0], np.cumsum([len(b.segments) for b in tongue.bundles])])
+    eo = np.concatenate([[0], np.cumsum([len(b.elements) for b in tongue.bundles])])
+    B = np.zeros((nb, ne))
+    F = np.zeros((so[-1], ne))
+    E = np.zeros((eo[-1], ne))
+    for j, ex in enumerate(tongue.exciters):
+        for t in ex.targets:
+            if t.kind == "bundle":
+                B[t.bundle, j] += t.gain
+                F[so[t.bundle]:so[t.bundle + 1], j] += t.gain
+                E[eo[t.bundle]:eo[t.bundle + 1], j] += t.gain
+            elif t.kind == "fibre":
+                F[so[t.bundle] + t.index, j] += t.gain
+            else:
+                E[eo[t.bundle] + t.index, j] += t.gain
+    return {"bundle": B, "fibre": F, "element": E, "segment_offsets": so, "element_offsets": eo}
+
+
+@dataclass
+class AirwayData:
+    """Everything the airway skinning demos load, in SI units: the tongue, the rigid bodies
+    ({name: RigidMesh}), the airway skin, the soft palate (None if not requested), the 11-point
+    centreline (11, 3) m and the list of skin masters in the demo's order."""
+
+    tongue: Tongue
+    rigid: dict
+    skin: object
+    soft_palate: object
+    centreline: np.ndarray
+    skin_masters: list
+
+
+def load_airway(folder, *, demo: str = "skin", jaw_pose: str = "tongue") -> AirwayData:
+    """Load the airway data folder for ``demo`` "skin" (AirwaySkinDemo: soft palate, pharynx as
+    the palate body) or "xsection" (AirwayXsectionDemo: no soft palate, badinpalate_morphed)."""
+    if demo not in ("skin", "xsection"):
+        raise InputError(f"demo must be 'skin' or 'xsection', got {demo!r}")
+    masters = SKIN_DEMO_MASTERS if demo == "skin" else XSECTION_DEMO_MASTERS
+    rigid = load_rigid_meshes(folder, [m for m in masters if m in RIGID_MESH_FILES] + ["hyoid"], jaw_pose=jaw_pose)
+    return AirwayData(
+        tongue=load_tongue(folder), rigid=rigid, skin=load_airway_skin(folder),
+        soft_palate=load_soft_palate(folder) if demo == "skin" else None,
+        centreline=airway_centreline(), skin_masters=list(masters),
+    )
+
+
 # the rest of the data folder (rigid meshes, skin, centreline, soft palate, probes)
 from .artisynth_airway import (  # noqa: E402,F401
     CENTRELINE_ANGLES_DEG, JAW_REST_ROTATION, JAW_REST_TRANSLATION, RIGID_MESH_FILES, SKIN_DEMO_MASTERS,
