@@ -148,6 +148,8 @@ def _ply_header(path, data: bytes):
                 elements.append([tok[1], int(tok[2]), [], lineno])
             except (IndexError, ValueError):
                 raise InputError(f"{path}:{lineno}: expected 'element <name> <count>'") from None
+            if elements[-1][1] < 0:
+                raise InputError(f"{path}:{lineno}: negative element count")
         elif tok[0] == "property":
             if not elements:
                 raise InputError(f"{path}:{lineno}: property before any element")
