@@ -192,6 +192,29 @@ def test_file_holds_topology_samples_and_metadata(tmp_path, ext):
     assert compliance_problems(out) == []
 
 
+def test_quaternion_signs_are_kept_continuous(tmp_path):
+    out = tmp_path / "q.usda"
+    angles = np.linspace(0, 4 * math.pi, 9)  # two full turns: the half-angle form flips sign
+    with UsdRecorder(out, fps=8) as rec:
+        rec.add_xform("b")
+        rec.add_points("empty")
+        rec.add_curves("none")
+        for k, a in enumerate(angles):
+            q = np.array([0, 0, math.sin(a / 2), math.cos(a / 2)])
+            rec.set_xform("b", [0, 0, 0], q if k % 2 == 0 else -q, k / 8)
+            rec.set_points("empty", np.zeros((0, 3)), k / 8)
+            rec.set_curves("none", np.zeros((0, 2, 3)), k / 8)
+    stage = open_stage(out)
+    op = UsdGeom.Xformable(stage.GetPrimAtPath("/World/b")).GetOrderedXformOps()[1]
+    qs = [op.Get(k) for k in range(9)]
+    wxyz = np.array([[q.GetReal(), *q.GetImaginary()] for q in qs])
+    assert np.all(np.sum(wxyz[1:] * wxyz[:-1], axis=1) > 0)  # neighbours on the same hemisphere
+    for k, a in enumerate(angles):  # and still the same rotations
+        assert abs(abs(wxyz[k, 0]) - abs(math.cos(a / 2))) < 1e-6 and abs(abs(wxyz[k, 3]) - abs(math.sin(a / 2))) < 1e-6
+    assert len(UsdGeom.Points(stage.GetPrimAtPath("/World/empty")).GetPointsAttr().Get(3)) == 0
+    assert compliance_problems(out) == []
+
+
 def test_units_and_up_axis(tmp_path):
     out = tmp_path / "mm.usda"
     with UsdRecorder(out, fps=10, up_axis="Y", meters_per_unit=0.001, root="Model") as rec:
@@ -245,6 +268,7 @@ def test_error_mid_run_keeps_frames_so_far(tmp_path):
 def test_flushes_keep_the_last_complete_frame_on_disk(tmp_path):
     out = tmp_path / "live.usda"
     rec = UsdRecorder(out, fps=10, flush_interval=1e-9)  # flush at every new frame
+    rec.max_flush_fraction = 1e9  # however long a flush takes on a loaded machine
     rec.add_mesh("skin", TET_POINTS, TET_FACES)
     assert not out.exists()  # nothing before the first complete frame
     for k in range(5):
@@ -261,6 +285,17 @@ def test_flushes_keep_the_last_complete_frame_on_disk(tmp_path):
     assert sorted(os.listdir(tmp_path)) == [out.name]
     stage = open_stage(out)
     assert UsdGeom.Mesh(stage.GetPrimAtPath("/World/skin")).GetPointsAttr().GetTimeSamples() == [0, 1, 2, 3]
+
+
+def test_slow_flushes_are_spaced_out(tmp_path):
+    rec = UsdRecorder(tmp_path / "s.usdc", fps=10, flush_interval=1e-9)
+    rec.add_mesh("skin", TET_POINTS, TET_FACES)
+    rec._export_seconds = 100.0  # as if a flush took 100 s: the next may come only after 1000 s
+    for k in range(4):
+        rec.set_mesh_points("skin", TET_POINTS, k / 10)
+    assert rec.flush_count == 0 and os.listdir(tmp_path) == []
+    rec.close()
+    assert rec.flush_count == 1 and os.listdir(tmp_path) == ["s.usdc"]
 
 
 def test_existing_file_is_replaced_only_on_close(tmp_path):
@@ -351,6 +386,23 @@ def test_bad_input_is_rejected_naming_the_path(tmp_path, make):
     rec.close()
 
 
+def test_point_value_type_changes(tmp_path):
+    rec = UsdRecorder(tmp_path / "pv.usda", fps=10)
+    rec.add_points("p")
+    rec.set_points("p", np.zeros((2, 3)), 0.0, a=np.array([1, 2]), b=np.zeros((2, 3)))
+    with pytest.raises(InputError, match="'a' changed type"):
+        rec.set_points("p", np.ones((2, 3)), 0.1, a=np.array([1.5, 2.0]))
+    with pytest.raises(InputError, match="'b' changed type or width"):
+        rec.set_points("p", np.ones((2, 3)), 0.1, b=np.zeros((2, 2)))
+    rec.set_points("p", np.ones((2, 3)), 0.2, a=np.array([3, 4]), b=np.ones((2, 3), dtype=np.int32))
+    rec.close()
+    stage = open_stage(tmp_path / "pv.usda")
+    pts = UsdGeom.Points(stage.GetPrimAtPath("/World/p"))
+    assert pts.GetPointsAttr().GetTimeSamples() == [0, 2]  # the rejected frame left nothing behind
+    b = UsdGeom.PrimvarsAPI(pts.GetPrim()).GetPrimvar("b")
+    assert str(b.GetTypeName()) == "float3[]" and np.array(b.Get(2)).tolist() == [[1, 1, 1], [1, 1, 1]]
+
+
 def test_value_type_changes(tmp_path):
     rec = UsdRecorder(tmp_path / "v.usda", fps=10)
     rec.set_value("", "a", 1, 0.0)
@@ -408,6 +460,14 @@ def test_describe_usd(tmp_path):
     custom = {(c["path"], c["name"]): c for c in info["custom"]}
     assert custom[("/World/skin", "warpskin:activation")]["samples"] == 4
     assert custom[("/World", "warpskin:leaks")]["type"] == "int64"
+    foreign = tmp_path / "foreign.usda"  # a file from elsewhere, without any of our metadata
+    stage = Usd.Stage.CreateNew(str(foreign))
+    UsdGeom.Sphere.Define(stage, "/a/b")
+    stage.GetRootLayer().Save()
+    del stage
+    info = describe_usd(foreign)
+    assert info["default_prim"] is None and info["fps"] is None and info["start"] is None and info["up_axis"] is None
+    assert [(p["path"], p["type"], p["samples"]) for p in info["prims"]] == [("/a", "-", 0), ("/a/b", "Sphere", 0)]
     (tmp_path / "junk.usda").write_text("#usda 1.0\n(garbage")
     with pytest.raises(InputError, match="junk.usda"):
         describe_usd(tmp_path / "junk.usda")

@@ -12,12 +12,12 @@ its USD time code is round(t·fps) = k whenever dt ≤ 1/fps. When dt > 1/fps ev
 
 from __future__ import annotations
 
-import argparse
 import difflib
 import importlib
 import importlib.util
 import math
 import pkgutil
+import signal
 import sys
 import time as _time
 from pathlib import Path
@@ -54,7 +54,12 @@ def _load_file(path: Path):
         raise InputError(f"cannot load scene file {path}")
     module = importlib.util.module_from_spec(spec)
     sys.modules[name] = module  # dataclasses and pickling look modules up by name
-    spec.loader.exec_module(module)
+    try:
+        spec.loader.exec_module(module)
+    except SyntaxError as exc:
+        raise InputError(f"scene file {path}, line {exc.lineno}: {exc.msg}") from None
+    except ImportError as exc:
+        raise InputError(f"scene file {path}: {exc}") from None
     return _scene_class(module, str(path))
 
 
@@ -130,7 +135,18 @@ def _check_params(cls, params: dict) -> dict:
     for key, value in (params or {}).items():
         if key not in cls.params:
             parse_sets(cls, [f"{key}=0"])  # raises with suggestions
-        out[key] = cls.convert_param(key, value) if isinstance(value, str) and not isinstance(cls.params[key], str) else value
+        default = cls.params[key]
+        if isinstance(value, str) and not isinstance(default, str):
+            value = cls.convert_param(key, value)
+        elif isinstance(default, bool) or isinstance(value, bool):
+            if not isinstance(value, bool) or not isinstance(default, bool):
+                raise InputError(f"parameter {key}: {value!r} is not a valid {type(default).__name__}")
+        elif isinstance(default, (int, float)) and isinstance(value, (int, float)):
+            cast = type(default)(value)
+            if cast != value:
+                raise InputError(f"parameter {key}: {value!r} is not a valid {type(default).__name__}")
+            value = cast
+        out[key] = value
     return out
 
 
@@ -151,10 +167,12 @@ class Progress:
     """A one-line progress bar on ``stream``: simulated time, steps/s and ETA (wall-clock).
 
     On a terminal the line is redrawn (at most ``rate`` times a second); elsewhere one line is
-    printed every ``every`` seconds. Nothing is shown before ``delay`` seconds of wall time.
+    printed every ``every`` seconds. Nothing is shown before ``delay`` seconds of wall time, and
+    runs shorter than that show nothing unless ``always`` (then only the final line).
     """
 
-    def __init__(self, total_steps: int, duration: float, stream=None, *, tty=None, delay=0.5, rate=10.0, every=5.0):
+    def __init__(self, total_steps: int, duration: float, stream=None, *, tty=None, delay=0.5, rate=10.0, every=5.0,
+                 always=False):
         self.stream = stream if stream is not None else sys.stderr
         self.tty = self.stream.isatty() if tty is None else tty
         self.total = max(int(total_steps), 1)
@@ -163,6 +181,7 @@ class Progress:
         self.delay, self.interval = delay, (1.0 / rate if self.tty else every)
         self.last = -math.inf
         self.shown = False
+        self.always = always  # print the final line even for runs too short to show the bar
 
     def line(self, step: int, t: float, now: float) -> str:
         wall = now - self.start
@@ -184,7 +203,7 @@ class Progress:
         self.stream.flush()
 
     def finish(self, step: int, t: float):
-        if self.shown:
+        if self.shown or self.always:
             self.update(step, t, force=True)
             if self.tty:
                 self.stream.write("\n")
@@ -208,15 +227,17 @@ def run_scene(name_or_class, out=None, duration=None, dt=None, fps=None, device=
               *, progress=False, recorder=None, up_axis="Z", meters_per_unit=1.0):
     """Run a scene and return its summary.
 
-    ``name_or_class``: CLI name (``"candy-wrapper"``), module name, path of a ``.py`` file defining
+    ``name_or_class``: CLI name (``"candy-wrapper"``), module name (``"candy_wrapper"``), path of a ``.py`` file defining
     ``SCENE``, or a Scene subclass. ``out``: USD file to write (``.usd``/``.usda``/``.usdc``;
     ``None`` writes nothing), checked for writability before the run. ``duration`` (s), ``dt`` (s),
     ``fps`` (1/s) default to the scene's own. ``params``: scene parameters (strings are converted
     like ``--set``). ``progress``: ``True`` for a bar on stderr, or a :class:`Progress`-like
     factory. ``recorder``: a :class:`~warpskin.recorder.Recorder` to use instead of a USD file.
 
-    Returns ``{"scene", "steps", "frames", "simulated_time", "wall_time", "real_time_factor" (simulated
-    time / wall time), "dt", "fps", "duration", "device", "output", "scene_summary"}``.
+    Returns ``{"scene", "steps", "frames", "simulated_time", "wall_time" (s, all of it), "setup_time"
+    (s, building the scene and ``scene.setup``), "loop_time" (s, stepping and recording), "real_time_factor" (simulated
+    time / loop time; > 1 is faster than real time), "dt", "fps", "duration", "device", "output",
+    "scene_summary"}``.
 
     Raises :class:`InputError` for bad names, parameters, times or outputs (before anything runs) and
     :class:`SimulationError` if the simulation fails mid-run; then the frames recorded so far are kept
@@ -244,7 +265,19 @@ def _run(name, cls, *, out, duration, dt, fps, device, params, progress, recorde
         from .device import resolve_device
 
         resolve_device(device)
-    scene = cls(device=device, **params)
+    if out is not None:  # created before the scene (cheap, writes nothing) so that bad options fail fast
+        from .io.usd import UsdRecorder
+
+        rec = UsdRecorder(out, fps=fps, up_axis=up_axis, meters_per_unit=meters_per_unit)
+    else:
+        rec = recorder if recorder is not None else Recorder()
+    t0 = _time.perf_counter()  # set-up time counts building the scene (meshes, weights, kernels) too
+    try:
+        scene = cls(device=device, **params)
+    except BaseException:
+        if hasattr(rec, "abort"):
+            rec.abort()
+        raise
 
     n_steps = int(math.ceil(duration / dt - 1e-9)) if duration > 0 else 0
     n_frames_max = int(math.floor(duration * fps + 1e-9)) + 1
@@ -252,35 +285,33 @@ def _run(name, cls, *, out, duration, dt, fps, device, params, progress, recorde
                "real_time_factor": None, "dt": dt, "fps": fps, "duration": duration,
                "device": str(device), "output": str(out) if out is not None else None, "scene_summary": {}}
 
-    if out is not None:
-        from .io.usd import UsdRecorder
-
-        rec = UsdRecorder(out, fps=fps, up_axis=up_axis, meters_per_unit=meters_per_unit)
-    else:
-        rec = recorder if recorder is not None else Recorder()
-
     bar = None
     if progress:
         bar = progress(n_steps, duration) if callable(progress) else Progress(n_steps, duration)
-    t0 = _time.perf_counter()
     step = 0
     t = 0.0
     frames = 0
     next_frame = 0  # index k of the next frame time k/fps to record
     started = False
+    t_setup = None
     failure = None
+    phase = "set-up"
     try:
         scene.time = 0.0
         scene.setup(rec)
         started = True
+        t_setup = _time.perf_counter()
+        phase = "record"
         scene.record(rec, 0.0)
         frames, next_frame = 1, 1
         while step < n_steps:
+            phase = "step"
             scene.step(dt)
             step += 1
             t = step * dt
             scene.time = t
             if next_frame < n_frames_max and t >= next_frame / fps - 0.5 * dt - 1e-12 * max(1.0, t):
+                phase = "record"
                 scene.record(rec, t)
                 frames += 1
                 # skip the frame times this step stood for (several when dt > 1/fps)
@@ -288,7 +319,14 @@ def _run(name, cls, *, out, duration, dt, fps, device, params, progress, recorde
                     next_frame += 1
             if bar is not None:
                 bar.update(step, t)
-    except SimulationError as exc:
+    except BaseException as exc:  # noqa: B036  (Ctrl-C too: keep whole frames, then re-raise)
+        if phase == "record" and hasattr(rec, "discard_from"):
+            try:
+                rec.discard_from(t)  # drop the half-written frame: the file holds whole frames only
+            except Exception:  # never hide the original error
+                pass
+        if not isinstance(exc, SimulationError):
+            raise
         failure = exc
     finally:
         wall = _time.perf_counter() - t0
@@ -298,17 +336,19 @@ def _run(name, cls, *, out, duration, dt, fps, device, params, progress, recorde
             rec.close()
         else:
             rec.abort()  # set-up failed: leave any existing file alone
-    summary.update(steps=step, frames=frames, simulated_time=t, wall_time=wall,
-                   real_time_factor=(t / wall) if wall > 0 else None)
+    setup_time = (t_setup - t0) if t_setup is not None else wall
+    loop_time = wall - setup_time
+    summary.update(steps=step, frames=frames, simulated_time=t, wall_time=wall, setup_time=setup_time,
+                   loop_time=loop_time, real_time_factor=(t / loop_time) if loop_time > 0 and step else None)
     try:
         summary["scene_summary"] = dict(scene.summary() or {})
     except Exception as exc:  # a summary must not hide the run's own result
         summary["scene_summary"] = {"summary failed": f"{type(exc).__name__}: {exc}"}
     if failure is not None:
-        if not started:
+        if phase == "set-up":
             where = "set-up"
-        elif step == 0:
-            where = "the first frame (t = 0 s)"
+        elif phase == "record":
+            where = f"recording the frame at t = {t:.6g} s (after step {step})"
         else:
             where = f"step {step + 1} (t = {step * dt:.6g} s -> {(step + 1) * dt:.6g} s)"
         kept = f"; {frames} frame(s) kept in {out}" if out is not None else ""
@@ -323,8 +363,9 @@ def format_summary(s: dict) -> str:
         f"scene:           {s['scene']}",
         f"steps:           {s['steps']} (dt = {s['dt']:g} s)",
         f"simulated time:  {s['simulated_time']:.6g} s",
-        f"wall time:       {s['wall_time']:.3f} s",
-        f"real-time factor: {s['real_time_factor']:.3g} (simulated / wall)" if s["real_time_factor"] else "real-time factor: -",
+        f"wall time:       {s['wall_time']:.3f} s (set-up {s['setup_time']:.3f} s, steps and frames {s['loop_time']:.3f} s)",
+        (f"real-time factor: {s['real_time_factor']:.3g} (simulated time / time stepping)" if s["real_time_factor"]
+         else "real-time factor: -"),
         f"frames:          {s['frames']} at {s['fps']:g} fps",
         f"output:          {s['output']}" if s["output"] else "output:          none (use --out FILE.usd to write one)",
     ]
@@ -403,9 +444,10 @@ def _cmd_run(args) -> int:
     name, cls = load_scene(args.scene)
     params = parse_sets(cls, args.set)
     if args.progress:
-        progress = lambda n, d: Progress(n, d, delay=0.0)  # noqa: E731  asked for: show from the start
+        progress = lambda n, d: Progress(n, d, delay=0.2, always=True)  # noqa: E731  asked for: always show
     else:
         progress = sys.stderr.isatty()
+    previous = _terminate_as_exit()
     try:
         summary = _run(name, cls, out=args.out, duration=args.duration, dt=args.dt, fps=args.fps,
                        device=args.device, params=params, progress=progress, recorder=None,
@@ -413,17 +455,49 @@ def _cmd_run(args) -> int:
     except SimulationError as exc:
         summary = getattr(exc, "summary", None)
         if summary is not None:
-            print(format_summary(summary))
+            _print_summary(summary, args.json, error=str(exc))
         print(f"warpskin: simulation stopped: {exc}", file=sys.stderr)
         return 1
-    print(format_summary(summary))
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+    _print_summary(summary, args.json)
     return 0
+
+
+def _print_summary(summary: dict, as_json: bool, error=None):
+    if as_json:
+        import json
+
+        print(json.dumps({**summary, "error": error}, indent=2, default=str))
+    else:
+        print(format_summary(summary))
+
+
+def _terminate_as_exit():
+    """Turn SIGTERM (``kill``, job schedulers) into SystemExit(143), so that the run's ``finally``
+    closes the USD file with the frames so far. Returns the previous handler (None if not set)."""
+
+    def handler(signum, frame):
+        print("warpskin: terminated (SIGTERM); keeping the frames recorded so far", file=sys.stderr)
+        raise SystemExit(128 + signum)
+
+    try:
+        return signal.signal(signal.SIGTERM, handler)
+    except (ValueError, OSError, AttributeError):  # not the main thread, or no SIGTERM here
+        return None
 
 
 def _cmd_info(args) -> int:
     from .io.usd import describe_usd
 
-    print(format_info(describe_usd(args.file)))
+    info = describe_usd(args.file)
+    if args.json:
+        import json
+
+        print(json.dumps(info, indent=2))
+    else:
+        print(format_info(info))
     return 0
 
 
@@ -449,8 +523,10 @@ def add_commands(subparsers):
     p.add_argument("--up-axis", default="Z", choices=["Y", "Z"], help="up axis declared in the USD (default Z)")
     p.add_argument("--meters-per-unit", type=float, default=1.0, metavar="M",
                    help="USD stage unit in metres (default 1; positions are converted)")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(func=_cmd_run)
 
     p = subparsers.add_parser("info", help="summarise a USD file", description="Print the prims, time range and custom attributes of a USD file.")
     p.add_argument("file", metavar="FILE.usd")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON (see describe_usd)")
     p.set_defaults(func=_cmd_info)

@@ -79,13 +79,17 @@ class UsdRecorder(Recorder):
     time codes per second), ``up_axis`` (``"Y"`` or ``"Z"``; declared, coordinates are not rotated),
     ``meters_per_unit`` (stage unit in metres; positions are converted), ``root`` (name of the root
     prim, the defaultPrim), ``flush_interval`` (seconds of wall time between rewrites of ``path``
-    with the frames so far; ``None`` writes only on :meth:`close`).
+    with the frames so far, stretched so that flushing takes at most ~10 % of the run's wall time;
+    ``None`` writes only on :meth:`close`).
 
     Raises :class:`InputError` at construction if ``path`` cannot be written. Use as a context
     manager, or call :meth:`close` in a ``finally`` so that a failed run keeps its frames.
     """
 
-    def __init__(self, path, *, fps, up_axis="Z", meters_per_unit=1.0, root="World", flush_interval=30.0):
+    #: flushes are spaced so that they take at most this fraction of the wall time
+    max_flush_fraction = 0.1
+
+    def __init__(self, path, *, fps, up_axis="Z", meters_per_unit=1.0, root="World", flush_interval=10.0):
         self.path = check_output(path)
         self.fps = S.check_positive("UsdRecorder", "fps", fps)
         if str(up_axis).upper() not in ("Y", "Z"):
@@ -105,6 +109,7 @@ class UsdRecorder(Recorder):
         self._last: int | None = None
         self._closed = False
         self._flushed_at = _time.monotonic()
+        self._export_seconds = 0.0  # how long the last export took
         self.flush_count = 0
 
         from pxr import Sdf, Usd, UsdGeom
@@ -182,7 +187,8 @@ class UsdRecorder(Recorder):
             if (
                 self._last is not None
                 and self.flush_interval is not None
-                and _time.monotonic() - self._flushed_at >= self.flush_interval
+                and _time.monotonic() - self._flushed_at
+                >= max(self.flush_interval, self._export_seconds / self.max_flush_fraction)
             ):
                 self.flush()
             self._last = code if self._last is None else max(self._last, code)
@@ -292,6 +298,10 @@ class UsdRecorder(Recorder):
         rel, item = self._get(path, "xform")
         p, q = S.check_pose(rel, position, quat_xyzw, float(time))
         p = p * self._scale
+        prev = item.get("q")
+        if prev is not None and float(np.dot(prev, q)) < 0.0:
+            q = -q  # same rotation; keeps viewers' interpolation between frames on the short arc
+        item["q"] = q
         code = self._code(rel, time)
         item["translate"].Set(Gf.Vec3d(*map(float, p)), code)
         item["orient"].Set(Gf.Quatf(float(q[3]), float(q[0]), float(q[1]), float(q[2])), code)
@@ -302,6 +312,15 @@ class UsdRecorder(Recorder):
         rel, item = self._get(path, "points")
         pts = S.check_points(rel, points, time=float(time)) * self._scale
         vals = S.check_point_values(rel, values, len(pts), float(time))
+        kinds = {}  # every check before the first sample is authored: no half-written frames
+        for name, a in vals.items():
+            kind = ("int" if a.dtype.kind in "biu" else "float", 1 if a.ndim == 1 else a.shape[1])
+            if name in item["primvars"]:
+                first = item["primvars"][name][1]
+                if first[1] != kind[1] or (first[0] == "int" and kind[0] == "float"):
+                    raise InputError(f"{rel}: per-point value {name!r} changed type or width at t={float(time):g} s")
+                kind = first  # ints into a float primvar are fine
+            kinds[name] = kind
         code = self._code(rel, time)
         prim = item["prim"]
         prim.GetPointsAttr().Set(self._vec3f(pts), code)
@@ -309,20 +328,13 @@ class UsdRecorder(Recorder):
         prim.GetExtentAttr().Set(self._extent(pts, 0.5 * item["width"]), code)
         api = UsdGeom.PrimvarsAPI(prim.GetPrim())
         for name, a in vals.items():
-            kind = ("int" if a.dtype.kind in "biu" else "float", 1 if a.ndim == 1 else a.shape[1])
-            pv = item["primvars"].get(name)
-            if pv is None:
-                base, k = kind
+            base, k = kinds[name]
+            if name not in item["primvars"]:
                 tname = {"float": "Float", "int": "Int"}[base] + ("" if k == 1 else str(k)) + "Array"
                 pv = api.CreatePrimvar(name, getattr(Sdf.ValueTypeNames, tname), UsdGeom.Tokens.vertex)
-                item["primvars"][name] = (pv, kind)
-            else:
-                pv, first = pv
-                if first[1] != kind[1] or (first[0] == "int" and kind[0] == "float"):
-                    raise InputError(f"{rel}: per-point value {name!r} changed type or width at t={float(time):g} s")
-                kind = first
-            a = a.astype(np.int32 if kind[0] == "int" else np.float32)
-            pv.Set(_vt_array(a), code)
+                item["primvars"][name] = (pv, kinds[name])
+            pv = item["primvars"][name][0]
+            pv.Set(_vt_array(a.astype(np.int32 if base == "int" else np.float32)), code)
 
     def set_curves(self, path, segments, time):
         from pxr import Vt
@@ -393,6 +405,7 @@ class UsdRecorder(Recorder):
         if self._first is not None:
             stage.SetStartTimeCode(self._first)
             stage.SetEndTimeCode(self._last)
+        started = _time.monotonic()
         try:
             with atomic_path(self.path) as tmp:
                 ok = stage.GetRootLayer().Export(str(tmp))
@@ -405,6 +418,7 @@ class UsdRecorder(Recorder):
         except Exception as exc:  # OSError, or pxr's Tf.ErrorException
             raise InputError(f"cannot write {self.path}: {exc}") from None
         self._flushed_at = _time.monotonic()
+        self._export_seconds = self._flushed_at - started
         self.flush_count += 1
 
     def close(self):
@@ -417,6 +431,24 @@ class UsdRecorder(Recorder):
             self._closed = True
             self._stage = None
             self._items.clear()
+
+    def discard_from(self, time):
+        """Remove every sample at time codes >= round(time * fps) (a frame left half-written by an
+        error), so that the file holds whole frames only."""
+        self._check_open()
+        code = time_code(S.check_time("discard_from", time), self.fps)
+        for prim in self._stage.Traverse():
+            for attr in prim.GetAttributes():
+                for tc in attr.GetTimeSamples():
+                    if tc >= code:
+                        attr.ClearAtTime(tc)
+        if self._last is not None and self._last >= code:
+            self._last = code - 1
+            if self._first > self._last:
+                self._first = self._last = None
+        for item in self._items.values():
+            if item["kind"] == "curves":
+                item["count"] = None
 
     def abort(self):
         """Close without writing: ``path`` keeps whatever it held (nothing, or the last flush)."""
@@ -469,7 +501,7 @@ def describe_usd(path) -> dict:
     default = stage.GetDefaultPrim()
     info = {
         "path": str(p),
-        "format": layer.GetFileFormat().formatId,
+        "format": _encoding(p, layer),
         "default_prim": str(default.GetPath()) if default else None,
         "up_axis": str(UsdGeom.GetStageUpAxis(stage)) if stage.HasAuthoredMetadata("upAxis") else None,
         "meters_per_unit": UsdGeom.GetStageMetersPerUnit(stage) if stage.HasAuthoredMetadata("metersPerUnit") else None,
@@ -525,3 +557,14 @@ def _pxr_message(exc) -> str:
     if i >= 0:
         text = text[i + 4:].strip().rstrip("'")
     return " ".join(text.split()) or type(exc).__name__
+
+
+def _encoding(path: Path, layer) -> str:
+    """``"usdc"`` (binary crate) or ``"usda"`` (text), also for ``.usd`` files, from the file's header."""
+    with open(path, "rb") as f:
+        head = f.read(8)
+    if head.startswith(b"PXR-USDC"):
+        return "usdc"
+    if head.startswith(b"#usda"):
+        return "usda"
+    return str(layer.GetFileFormat().formatId)
