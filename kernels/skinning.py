@@ -77,30 +77,28 @@ def skinning_kernels(scalar=wp.float32):
         dq_r: wp.array(dtype=quat),
         dq_d: wp.array(dtype=quat),
     ):
-        # sign-consistent weighted sum of the frames' delta dual quaternions; pivot = largest weight
-        c0 = start[v]
-        c1 = start[v + 1]
-        pivot = quat(zero, zero, zero, scalar(1.0))
-        wmax = scalar(-1.0)
-        for c in range(c0, c1):
-            m = conn[c]
-            if m >= 0:
-                if weight[c] > wmax:
-                    wmax = weight[c]
-                    pivot = dq_r[m]
+        # sign-consistent weighted sum of the frames' delta dual quaternions. Connections are sorted
+        # (frames first, by decreasing weight), so the first frame is the largest-weight pivot.
         r = quat(zero, zero, zero, zero)
         d = quat(zero, zero, zero, zero)
         W = zero
-        for c in range(c0, c1):
+        pivot = quat(zero, zero, zero, scalar(1.0))
+        have_pivot = int(0)
+        for c in range(start[v], start[v + 1]):
             m = conn[c]
             if m >= 0:
+                q = dq_r[m]
+                if have_pivot == 0:
+                    pivot = q
+                    have_pivot = 1
                 w = weight[c]
-                if qdot(dq_r[m], pivot) < zero:
-                    w = -w
-                r = r + w * dq_r[m]
-                d = d + w * dq_d[m]
-                W = W + weight[c]
-        return r, d, W
+                s = w
+                if qdot(q, pivot) < zero:
+                    s = -w
+                r = r + s * q
+                d = d + s * dq_d[m]
+                W = W + w
+        return r, d, W, pivot
 
     @wp.func(module=module)
     def dq_frame_block(
@@ -178,7 +176,7 @@ def skinning_kernels(scalar=wp.float32):
             elif mode == 0:
                 acc = acc + w * (dR[m] @ p + dt[m] - p)
         if mode == 1:
-            r, d, W = blend_dq(v, start, conn, weight, dq_r, dq_d)
+            r, d, W, pivot = blend_dq(v, start, conn, weight, dq_r, dq_d)
             if W > zero:
                 acc = acc + W * (dq_apply(r, d, p) - p)
         out[v] = acc
@@ -238,17 +236,9 @@ def skinning_kernels(scalar=wp.float32):
         x = p
         pivot = quat(zero, zero, zero, scalar(1.0))
         if mode == 1:
-            r, d, W = blend_dq(v, start, conn, weight, dq_r, dq_d)
+            r, d, W, pivot = blend_dq(v, start, conn, weight, dq_r, dq_d)
             if W > zero:
                 x = dq_apply(r, d, p)
-            # the pivot is the rotation of the largest-weight frame (as in blend_dq)
-            wmax = scalar(-1.0)
-            for c in range(start[v], start[v + 1]):
-                m = conn[c]
-                if m >= 0:
-                    if weight[c] > wmax:
-                        wmax = weight[c]
-                        pivot = dq_r[m]
         return r, d, W, x, pivot
 
     @wp.kernel(module=module)
@@ -319,10 +309,15 @@ def skinning_kernels(scalar=wp.float32):
         dq_d: wp.array(dtype=quat),
         pose: wp.array(dtype=transform),
         force: wp.array(dtype=vec3),
+        copies: int,
         frame_wrench: wp.array(dtype=vec6),
         point_force: wp.array(dtype=vec3),
     ):
-        """Force scatter f_m += Gᵀ f_a (eq. 8): skin-vertex forces to frame wrenches (f, τ) and point forces."""
+        """Force scatter f_m += Gᵀ f_a (eq. 8): skin-vertex forces to frame wrenches (f, τ) and point forces.
+
+        ``frame_wrench`` holds ``copies`` private copies of the F wrenches (vertex v adds to copy
+        v % copies), which spreads atomic contention on GPUs; :func:`sum_copies` reduces them.
+        """
         v = wp.tid()
         p = p0[v]
         f = force[v]
@@ -335,7 +330,18 @@ def skinning_kernels(scalar=wp.float32):
             else:
                 fl = wp.transpose(lin) @ f
                 fa = wp.transpose(ang) @ f
-                wp.atomic_add(frame_wrench, m, vec6(fl[0], fl[1], fl[2], fa[0], fa[1], fa[2]))
+                F = frame_wrench.shape[0] / copies
+                wp.atomic_add(frame_wrench, (v % copies) * F + m, vec6(fl[0], fl[1], fl[2], fa[0], fa[1], fa[2]))
+
+    @wp.kernel(module=module)
+    def sum_copies(copies: int, partial: wp.array(dtype=vec6), out: wp.array(dtype=vec6)):
+        """out[k] += Σ_c partial[c F + k] over the private copies of the frame wrenches."""
+        k = wp.tid()
+        F = out.shape[0]
+        acc = vec6(zero)
+        for c in range(copies):
+            acc = acc + partial[c * F + k]
+        out[k] = out[k] + acc
 
     class K:
         pass
@@ -347,4 +353,5 @@ def skinning_kernels(scalar=wp.float32):
     K.skin_blocks = skin_blocks
     K.skin_velocities = skin_velocities
     K.skin_scatter = skin_scatter
+    K.sum_copies = sum_copies
     return K

@@ -144,11 +144,12 @@ def test_jacobian_equals_finite_differences(wp, blending):
 
 
 @pytest.mark.parametrize("blending", ["linear", "dual-quaternion"])
-@pytest.mark.parametrize("precision", ["float64", "float32"])
-def test_scatter_is_transpose_and_virtual_work(wp, blending, precision):
+@pytest.mark.parametrize("precision,copies", [("float64", 1), ("float32", 1), ("float32", 7)])
+def test_scatter_is_transpose_and_virtual_work(wp, blending, precision, copies):
     rng = np.random.default_rng(11)
     p0, weights, T0, T, X, x = random_case(rng, V=20, F=4, P=5, n_frame=3, n_point=2)
     skin = Skin(p0, weights, frame_rest_poses=T0, point_rest_positions=X, blending=blending, precision=precision)
+    skin.scatter_copies = copies  # the privatised path that CUDA uses
     G = skin.jacobian(T, x)
     f = rng.normal(size=(20, 3))
     wrench, pf = skin.scatter_forces(f, T, x)

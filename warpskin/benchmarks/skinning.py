@@ -20,6 +20,7 @@ def add_arguments(parser):
     parser.add_argument("--frames", type=int, default=64, help="number of rigid frames (default %(default)s)")
     parser.add_argument("--cases", nargs="+", choices=CASES, default=list(CASES))
     parser.add_argument("--no-numpy", action="store_true", help="skip the NumPy reference")
+    parser.add_argument("--numpy-max", type=float, default=4e6, help="skip the NumPy reference above this many vertices (default %(default)g)")
 
 
 def make_problem(V: int, F: int, case: str, seed: int = 0):
@@ -196,6 +197,7 @@ def main(args) -> int:
     rows = []
     for V in sizes:
         for case in args.cases:
-            rows.append(run_case(case, int(V), args.frames, device, args.repeat, not args.no_numpy))
+            with_numpy = not args.no_numpy and V <= args.numpy_max
+            rows.append(run_case(case, int(V), args.frames, device, args.repeat, with_numpy))
     print_results("skinning (4 influences per vertex)", rows, machine_info(device), as_json=args.json)
     return 0

@@ -106,6 +106,9 @@ class Skin:
         self._dt = wp.zeros(F, dtype=K.vec3, device=dev)
         self._dq_r = wp.zeros(F, dtype=K.quat, device=dev)
         self._dq_d = wp.zeros(F, dtype=K.quat, device=dev)
+        #: private copies of the frame wrenches used by the Gᵀ scatter on CUDA
+        self.scatter_copies = 256 if (dev.is_cuda and F) else 1
+        self._private = None
 
     # ------------------------------------------------------------------ inputs
     @staticmethod
@@ -234,15 +237,28 @@ class Skin:
         return G
 
     def launch_scatter(self, forces, frame_wrench, point_force):
-        """Accumulate Gᵀ f into ``frame_wrench`` (F vec6: f, τ) and ``point_force`` (P vec3) (capturable)."""
+        """Accumulate Gᵀ f into ``frame_wrench`` (F vec6: f, τ) and ``point_force`` (P vec3) (capturable).
+
+        On CUDA the frame wrenches are first summed into private copies (fewer atomic collisions on
+        the few frame accumulators), then reduced.
+        """
         wp = init_warp()
+        copies = self.scatter_copies
+        target = frame_wrench
+        if copies > 1:
+            if getattr(self, "_private", None) is None:
+                self._private = wp.zeros(copies * self.num_frames, dtype=self.K.vec6, device=self.device)
+            self._private.zero_()
+            target = self._private
         wp.launch(
             self.K.skin_scatter,
             self.num_vertices,
-            inputs=[*self._common(), self._pose, forces],
-            outputs=[frame_wrench, point_force],
+            inputs=[*self._common(), self._pose, forces, copies],
+            outputs=[target, point_force],
             device=self.device,
         )
+        if copies > 1 and self.num_frames:
+            wp.launch(self.K.sum_copies, self.num_frames, inputs=[copies, self._private], outputs=[frame_wrench], device=self.device)
 
     def scatter_forces(self, forces, frame_poses=None, points=None):
         """Map skin-vertex forces (V, 3) in newtons to the masters: f_m = Gᵀ f (eq. 8).

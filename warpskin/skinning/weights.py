@@ -203,6 +203,10 @@ def make_skin_weights(
         verts, masters, weights = verts[first], masters[first], wsum
         keep = weights != 0.0
         verts, masters, weights = verts[keep], masters[keep], weights[keep]
+        # within a vertex: frames first, by decreasing weight (the kernels take the first frame as
+        # the dual-quaternion sign pivot), then points
+        order = np.lexsort((-weights, masters < 0, verts))
+        verts, masters, weights = verts[order], masters[order], weights[order]
     counts = np.bincount(verts, minlength=nv) if len(verts) else np.zeros(nv, np.int64)
     start = np.zeros(nv + 1, np.int32)
     np.cumsum(counts, out=start[1:])
