@@ -255,3 +255,32 @@ def test_bad_weights_and_indices_raise_clear_errors(wp):
     skin = Skin(np.zeros((1, 3)), ok, frame_rest_poses=[[0, 0, 0, 0, 0, 0, 1.0]])
     with pytest.raises(InputError, match="NaN"):
         skin.positions([[np.nan, 0, 0, 0, 0, 0, 1.0]])
+
+
+# ----------------------------------------------------------------------------- markers
+def test_skin_markers_jacobian_and_forces(wp):
+    from warpskin.skinning import SkinMarkers
+
+    rng = np.random.default_rng(21)
+    p0, weights, T0, T, X, x = random_case(rng, V=12, F=3, P=4, n_frame=2, n_point=2)
+    faces = np.array([[0, 1, 2], [3, 4, 5], [6, 7, 8], [9, 10, 11]])
+    skin = Skin(p0, weights, frame_rest_poses=T0, point_rest_positions=X, faces=faces, blending="dual-quaternion", precision="float64")
+    bary = rng.dirichlet([1, 1, 1], size=5)
+    markers = SkinMarkers(skin, [0, 1, 3, 2, 0], bary)
+    xs = skin.positions(T, x)
+    m = markers.positions(xs)
+    assert np.allclose(m[0], bary[0] @ xs[[0, 1, 2]])
+    Gm = markers.jacobian(T, x).toarray()
+    # finite differences of the marker positions
+    F = len(T)
+    eps = 1e-6
+    for dof in range(Gm.shape[1]):
+        Tp, xp = perturbed(T, x, dof, eps, F)
+        Tm, xm = perturbed(T, x, dof, -eps, F)
+        fd = (markers.positions(skin.positions(Tp, xp)) - markers.positions(skin.positions(Tm, xm))).reshape(-1) / (2 * eps)
+        assert np.allclose(Gm[:, dof], fd, atol=1e-7 * max(1, np.abs(fd).max()))
+    f = rng.normal(size=(5, 3))
+    wrench, pf = markers.scatter_forces(f, T, x)
+    assert np.allclose(np.concatenate([wrench.ravel(), pf.ravel()]), Gm.T @ f.ravel(), atol=1e-12)
+    with pytest.raises(InputError, match="marker 0"):
+        SkinMarkers(skin, [9], [[0.5, 0.5, 0.5]])

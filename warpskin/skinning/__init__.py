@@ -7,6 +7,7 @@
 
 from .distance_weights import FemMaster, compute_skin_weights, distance_weights, fem_surface
 from .embedding import check_elements, element_volumes, embed_points, hex_coords, hex_shape, tet_coords
+from .markers import SkinMarkers
 from .skin import BLENDINGS, Skin
 from .weights import SkinWeights, make_skin_weights
 
@@ -14,6 +15,7 @@ __all__ = [
     "BLENDINGS",
     "FemMaster",
     "Skin",
+    "SkinMarkers",
     "SkinWeights",
     "check_elements",
     "compute_skin_weights",
