@@ -157,8 +157,15 @@ def run_case(case, V, F, device, repeat, with_numpy):
             for _ in range(10):
                 work()
         t = best_time(lambda: wp.capture_launch(cap.graph), repeat=reps, sync=sync) / 10
+        t_kernel = None
+        if case != "scatter":  # the skinning kernel alone, without the per-frame delta update
+            with wp.ScopedCapture(device=skin.device) as cap1:
+                for _ in range(10):
+                    skin.launch_positions(out)
+            t_kernel = best_time(lambda: wp.capture_launch(cap1.graph), repeat=reps, sync=sync) / 10
     else:
         t = best_time(work, repeat=reps, sync=sync)
+        t_kernel = None
     # check the result against NumPy (correctness guard for the benchmark itself)
     deltas = numpy_deltas(T0, T)
     row = {"case": case, "vertices": V, "warp_ms": 1e3 * t, "Mvert/s": V / t / 1e6}
@@ -167,6 +174,9 @@ def run_case(case, V, F, device, repeat, with_numpy):
     peak = peak_bandwidth(skin.device)
     if peak:
         row["bw_frac"] = nb / t / peak
+        if t_kernel:
+            row["kernel_ms"] = 1e3 * t_kernel
+            row["kernel_bw_frac"] = nb / t_kernel / peak
     if with_numpy:
         if case == "scatter":
             ref = lambda: numpy_scatter(p0, master, w, deltas, T, f, F)  # noqa: E731
