@@ -459,7 +459,7 @@ class ModelBuilder:
             else:
                 attachments[nd] = ("world",)
         for nd, spec in attachments.items():
-            if spec[0] == "element" and any(int(m) in attachments for m in spec[2]):
+            if spec[0] == "element" and any(attachments.get(int(m), ("",))[0] == "element" for m in spec[2]):
                 raise InputError(f"node {nd} is embedded in an element whose nodes are themselves attached "
                                  f"(chained attachments are not supported)")
         springs = [self._resolve_spring(s, nodes) for s in self._springs]

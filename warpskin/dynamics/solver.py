@@ -193,17 +193,30 @@ class ImplicitEulerSolver:
             rows.append(np.repeat(3 * nd + np.arange(3), 6))
             cols.append(np.tile(bc, 3))
             vals.append(G.ravel())
-        for nd in self._embedded:
-            _, _, masters, N = m.attachments[nd]
-            for mn, w in zip(masters, N):
-                mc = self._red_col[3 * mn: 3 * mn + 3]
-                if mc[0] < 0:
-                    continue
-                rows.append(3 * nd + np.arange(3))
-                cols.append(mc)
-                vals.append(np.full(3, w))
-        return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                             shape=(self.ndof, self.nred))
+        P = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                          shape=(self.ndof, self.nred))
+        return self._embed_map() @ P if self._embedded else P
+
+    def _embed_map(self):
+        """T (ndof × ndof): identity, with embedded node rows replaced by their masters' weights N."""
+        if getattr(self, "_T", None) is None:
+            m = self.model
+            keep = np.ones(self.ndof, bool)
+            rows, cols, vals = [], [], []
+            for nd in self._embedded:
+                _, _, masters, N = m.attachments[nd]
+                keep[3 * nd: 3 * nd + 3] = False
+                for mn, w in zip(masters, N):
+                    rows.append(3 * nd + np.arange(3))
+                    cols.append(3 * mn + np.arange(3))
+                    vals.append(np.full(3, w))
+            d = np.flatnonzero(keep)
+            rows.append(d)
+            cols.append(d)
+            vals.append(np.ones(len(d)))
+            self._T = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                                    shape=(self.ndof, self.ndof))
+        return self._T
 
     def _ubar(self, x, bp, kin):
         """Prescribed velocities: kinematic bodies and the nodes attached to them (or embedded in them)."""
@@ -217,7 +230,7 @@ class ImplicitEulerSolver:
             if b in kin:
                 v, w = kin[b][0], kin[b][1]
                 ub[3 * nd: 3 * nd + 3] = v + np.cross(w, x[nd] - bp[b])
-        return ub
+        return self._embed_map() @ ub if self._embedded else ub
 
     # ------------------------------------------------------------------ forces
     def _fem_forces(self, x, step, check):
