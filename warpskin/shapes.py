@@ -56,3 +56,71 @@ def ring_area(points: np.ndarray, normal) -> float:
     n = n / np.linalg.norm(n)
     c = points.mean(0)
     return 0.5 * abs(np.sum(np.cross(points - c, np.roll(points, -1, axis=0) - c) @ n))
+
+
+def grid_box(half_extents=(0.5, 0.5, 0.5), center=(0.0, 0.0, 0.0), divisions: int = 4) -> TriMesh:
+    """A closed box surface with each face split into ``divisions``² quads (2 triangles each)."""
+    n = int(divisions)
+    if n < 1:
+        raise InputError(f"grid_box: divisions must be >= 1, got {divisions}")
+    h = np.asarray(half_extents, np.float64)
+    if (h <= 0).any():
+        raise InputError(f"grid_box: half extents must be positive, got {h.tolist()}")
+    pts, faces, index = [], [], {}
+    t = np.linspace(-1.0, 1.0, n + 1)
+
+    def vid(p):
+        key = tuple(np.round(p, 12))
+        if key not in index:
+            index[key] = len(pts)
+            pts.append(p)
+        return index[key]
+
+    for axis in range(3):
+        for sign in (-1.0, 1.0):
+            u, v = (axis + 1) % 3, (axis + 2) % 3  # e_u × e_v = +e_axis
+            if sign < 0:
+                u, v = v, u  # keep the winding outward
+            for i in range(n):
+                for j in range(n):
+                    quad = []
+                    for di, dj in ((0, 0), (1, 0), (1, 1), (0, 1)):
+                        p = np.zeros(3)
+                        p[axis] = sign
+                        p[u], p[v] = t[i + di], t[j + dj]
+                        quad.append(vid(p))
+                    faces += [[quad[0], quad[1], quad[2]], [quad[0], quad[2], quad[3]]]
+    mesh = TriMesh(np.asarray(pts) * h + np.asarray(center, float), np.asarray(faces), name="grid_box")
+    if mesh.volume() < 0:
+        mesh.faces = mesh.faces[:, [0, 2, 1]]
+    return mesh
+
+
+def icosphere(radius: float = 1.0, center=(0.0, 0.0, 0.0), subdivisions: int = 2) -> TriMesh:
+    """A closed sphere of triangles (outward normals) by subdividing an icosahedron."""
+    if radius <= 0:
+        raise InputError(f"icosphere: radius must be positive, got {radius}")
+    g = (1 + 5**0.5) / 2
+    v = [[-1, g, 0], [1, g, 0], [-1, -g, 0], [1, -g, 0], [0, -1, g], [0, 1, g], [0, -1, -g], [0, 1, -g], [g, 0, -1], [g, 0, 1], [-g, 0, -1], [-g, 0, 1]]
+    f = [[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9], [5, 11, 4], [11, 10, 2], [10, 7, 6], [7, 1, 8],
+         [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8], [3, 8, 9], [4, 9, 5], [2, 4, 11], [6, 2, 10], [8, 6, 7], [9, 8, 1]]
+    pts = [np.asarray(p, float) / np.linalg.norm(p) for p in v]
+    for _ in range(int(subdivisions)):
+        cache, nf = {}, []
+
+        def mid(a, b):
+            key = (min(a, b), max(a, b))
+            if key not in cache:
+                m = pts[a] + pts[b]
+                cache[key] = len(pts)
+                pts.append(m / np.linalg.norm(m))
+            return cache[key]
+
+        for a, b, c in f:
+            ab, bc, ca = mid(a, b), mid(b, c), mid(c, a)
+            nf += [[a, ab, ca], [b, bc, ab], [c, ca, bc], [ab, bc, ca]]
+        f = nf
+    mesh = TriMesh(np.asarray(pts) * radius + np.asarray(center, float), np.asarray(f), name="icosphere")
+    if mesh.volume() < 0:
+        mesh.faces = mesh.faces[:, [0, 2, 1]]
+    return mesh

@@ -1,0 +1,79 @@
+"""Contact detection kernels: vertex–face penetration against closed triangle meshes (Warp BVH)."""
+
+import warp as wp
+
+
+@wp.kernel
+def vertex_face_contacts(
+    mesh: wp.uint64,
+    points: wp.array(dtype=wp.vec3),
+    margin: float,
+    capacity: int,
+    count: wp.array(dtype=wp.int32),
+    vertex: wp.array(dtype=wp.int32),
+    face: wp.array(dtype=wp.int32),
+    bary: wp.array(dtype=wp.vec3),
+    normal: wp.array(dtype=wp.vec3),
+    gap: wp.array(dtype=float),
+):
+    """Record vertices closer than ``margin`` (m) to, or inside, a closed outward-wound mesh.
+
+    For each such vertex: the closest face, the barycentric weights of its three vertices, the face's
+    outward unit normal and the signed gap (m, negative when penetrating). Contacts beyond
+    ``capacity`` are counted but not stored.
+    """
+    i = wp.tid()
+    p = points[i]
+    q = wp.mesh_query_point_sign_winding_number(mesh, p, margin + 1.0e3)
+    if q.result:
+        c = wp.mesh_eval_position(mesh, q.face, q.u, q.v)
+        d = wp.length(p - c)
+        g = d
+        if q.sign < 0.0:
+            g = -d
+        if g < margin:
+            k = wp.atomic_add(count, 0, 1)
+            if k < capacity:
+                vertex[k] = i
+                face[k] = q.face
+                bary[k] = wp.vec3(q.u, q.v, 1.0 - q.u - q.v)
+                normal[k] = wp.mesh_eval_face_normal(mesh, q.face)
+                gap[k] = g
+
+
+@wp.kernel
+def pgs_solve(
+    D: wp.array2d(dtype=wp.float64),
+    w0: wp.array(dtype=wp.float64),
+    iterations: int,
+    tol: wp.float64,
+    lam: wp.array(dtype=wp.float64),
+    sweeps: wp.array(dtype=wp.int32),
+):
+    """Projected Gauss–Seidel for 0 ≤ λ ⊥ D λ + w0 ≥ 0, in one thread (λ holds the warm start).
+
+    D (n, n) is the contact Schur complement (symmetric positive semi-definite, maybe singular: a
+    tiny diagonal floor keeps each update defined). Stops when no λ changes by more than ``tol``
+    relative to max |λ|; ``sweeps[0]`` receives the number of sweeps made.
+    """
+    n = w0.shape[0]
+    dmax = wp.float64(0.0)
+    for i in range(n):
+        dmax = wp.max(dmax, wp.abs(D[i, i]))
+    floor = wp.max(dmax * wp.float64(1.0e-12), wp.float64(1.0e-300))
+    done = int(0)
+    for it in range(iterations):
+        if done == 0:
+            change = wp.float64(0.0)
+            lmax = wp.float64(0.0)
+            for i in range(n):
+                wi = w0[i]
+                for j in range(n):
+                    wi = wi + D[i, j] * lam[j]
+                new = wp.max(wp.float64(0.0), lam[i] - wi / wp.max(D[i, i], floor))
+                change = wp.max(change, wp.abs(new - lam[i]))
+                lam[i] = new
+                lmax = wp.max(lmax, new)
+            sweeps[0] = it + 1
+            if change <= tol * wp.max(wp.float64(1.0), lmax):
+                done = 1

@@ -1,0 +1,177 @@
+"""Two-way skin coupling (Gᵀ forces in the implicit step) and contact on skinned meshes."""
+
+import numpy as np
+import pytest
+
+from warpskin import InputError
+from warpskin.coupling import CoupledSolver, ModelSkin, body_collidable, skin_collidable
+from warpskin.dynamics.materials import NeoHookeanMaterial
+from warpskin.dynamics.meshing import box_hex_mesh
+from warpskin.dynamics.model import ModelBuilder
+from warpskin.dynamics.solver import ImplicitEulerSolver
+from warpskin.shapes import box, grid_box, icosphere
+from warpskin.skinning import make_skin_weights
+
+
+def figure2_model(gravity=(0.0, 0.0, 0.0)):
+    """A rigid box at x < 0 and a hex FEM block at x > 0, a skin slab spanning both (Figure 2)."""
+    b = ModelBuilder(gravity=gravity)
+    body_mesh = box((0.05, 0.05, 0.05), (-0.06, 0.0, 0.0))
+    body = b.add_body(mesh=body_mesh, density=1000.0, name="bone")
+    X, E = box_hex_mesh((2, 1, 1), (0.1, 0.1, 0.1), origin=(0.01, -0.05, -0.05))
+    fem = b.add_fem(X, E, NeoHookeanMaterial(mu=3e4, kappa=3e5), density=1000.0, name="flesh")
+    model = b.finalize("cpu", scalar="float64")
+    skin_mesh = grid_box((0.11, 0.055, 0.055), (0.0, 0.0, 0.0), divisions=3)
+    skin = ModelSkin(model, skin_mesh, bodies=[body], body_meshes=[body_mesh], fems=[fem], max_influences=2, name="skin")
+    return model, skin, body, fem
+
+
+def total_momentum(model, state):
+    p = (model.node_mass[:, None] * state.node_qd).sum(0)
+    for i, bd in enumerate(model.bodies):
+        if bd.kind == "dynamic":
+            p = p + bd.mass * state.body_qd[i, :3]
+    return p
+
+
+def test_skin_forces_reach_masters_through_GT_and_move_both(wp):
+    model, skin, body, fem = figure2_model()
+    s0 = model.state()
+    f = np.zeros((skin.skin.num_vertices, 3))
+    top = np.nonzero(skin.mesh.points[:, 2] > 0.05)[0]
+    f[top] = [0.0, 0.0, -0.5]  # press down on the top of the skin
+    gf = skin.generalized_forces(f, s0.node_q, s0.body_q, model.dof_count)
+    J = skin.jacobian(s0.node_q, s0.body_q, model.dof_count)
+    assert np.allclose(gf, J.T @ f.ravel(), atol=1e-12)
+    # total force is preserved: Σ f = Σ node forces + body force
+    n3 = 3 * model.node_count
+    assert np.allclose(gf[:n3].reshape(-1, 3).sum(0) + gf[n3 : n3 + 3], f.sum(0), atol=1e-12)
+
+    solver = CoupledSolver(model, skins=[skin])
+    ctl = model.control()
+    ctl.skin_forces = {"skin": f}
+    a, b2 = model.state(), model.state()
+    ctl_direct = model.control()
+    ref = ImplicitEulerSolver(model)
+    for _ in range(5):
+        # the same motion from applying Gᵀ f (at the start of each step) directly as generalised forces
+        ctl_direct.generalized_forces = skin.generalized_forces(f, b2.node_q, b2.body_q, model.dof_count)
+        CoupledSolver.step(solver, a, a, ctl, 0.01)
+        _step_with_generalized(ref, b2, ctl_direct, 0.01, model)
+    assert np.allclose(a.node_q, b2.node_q, atol=1e-12) and np.allclose(a.body_q, b2.body_q, atol=1e-12)
+    # the push moves both masters down, and momentum equals the applied impulse
+    assert a.body_qd[body, 2] < 0 and a.node_qd[:, 2].mean() < 0
+    assert np.allclose(total_momentum(model, a), 5 * 0.01 * f.sum(0), rtol=1e-9, atol=1e-12)
+    assert set(a.skin_points) == {"skin"} and a.skin_points["skin"].shape == (skin.skin.num_vertices, 3)
+
+
+def _step_with_generalized(ref, state, control, dt, model):
+    """Plain solver plus generalised forces: add them as a one-off line-force hook."""
+    base = ImplicitEulerSolver._line_forces
+
+    def hooked(self, x, bp, bq, ctl, f, h):
+        out = base(self, x, bp, bq, ctl, f, h)
+        f += ctl.generalized_forces
+        return out
+
+    ref._line_forces = hooked.__get__(ref)
+    ref.step(state, state, control, dt)
+
+
+def test_markers_carry_forces_to_the_masters(wp):
+    model, skin, body, fem = figure2_model()
+    s0 = model.state()
+    markers = skin.add_markers([[0.0, 0.0, 0.055], [-0.05, 0.02, 0.055]])
+    fm = np.array([[0.0, 0.0, -1.0], [0.1, 0.0, -0.3]])
+    gf = skin.generalized_forces(markers.vertex_forces(fm), s0.node_q, s0.body_q, model.dof_count)
+    Jm = markers.selection() @ skin.jacobian(s0.node_q, s0.body_q, model.dof_count)
+    assert np.allclose(gf, Jm.T @ fm.ravel(), atol=1e-12)
+    solver = CoupledSolver(model, skins=[skin])
+    ctl = model.control()
+    ctl.marker_forces = {"skin": fm}
+    st = model.state()
+    solver.step(st, st, ctl, 0.01)
+    assert np.allclose(total_momentum(model, st), 0.01 * fm.sum(0), rtol=1e-9, atol=1e-12)
+    ctl.marker_forces = {"nope": fm}
+    with pytest.raises(InputError, match="no skin named"):
+        solver.step(st, st, ctl, 0.01)
+
+
+def floor_and_box(divisions=4, drop=0.0005):
+    """A fixed body carrying a skinned floor slab (top at z = 0) and a dynamic box resting on it."""
+    b = ModelBuilder(gravity=(0.0, 0.0, -9.81))
+    floor_body = b.add_body(kind="fixed", position=(0.0, 0.0, -0.05), name="ground")
+    box_mesh = grid_box((0.05, 0.05, 0.05), (0.0, 0.0, 0.05 + drop), divisions=divisions)
+    cube = b.add_body(mesh=box_mesh, density=1000.0, name="box")
+    model = b.finalize("cpu", scalar="float64")
+    floor_mesh = grid_box((0.3, 0.3, 0.05), (0.0, 0.0, -0.05), divisions=6)
+    V = len(floor_mesh.points)
+    w = make_skin_weights(V, num_frames=1, frames=(np.arange(V), np.zeros(V, int), np.ones(V)))
+    floor = ModelSkin(model, floor_mesh, bodies=[floor_body], weights=w, name="floor")
+    return model, floor, cube, box_mesh
+
+
+def test_box_rests_on_skinned_floor_with_weight_balanced(wp):
+    model, floor, cube, box_mesh = floor_and_box(divisions=4)
+    margin = 1e-3
+    solver = CoupledSolver(model, skins=[floor], contact_pairs=[(body_collidable(model, cube, box_mesh), skin_collidable(floor))], margin=margin)
+    st = model.state()
+    ctl = model.control()
+    dt = 0.01
+    for _ in range(60):
+        solver.step(st, st, ctl, dt)
+    c = solver.last_contacts
+    weight = model.bodies[cube].mass * 9.81
+    total = c["force"].sum(0)
+    # 25 contacts on the box's bottom face: many more than its 6 degrees of freedom
+    assert len(c["gap"]) >= 25
+    assert c["gap"].min() > -margin
+    assert abs(total[2] - weight) < 1e-3 * weight and np.abs(total[:2]).max() < 1e-6 * weight
+    assert np.abs(st.body_qd[cube]).max() < 1e-3
+    print(f"box on skinned floor: {len(c['gap'])} contacts, min gap {c['gap'].min() * 1e3:.4f} mm, "
+          f"contact force {total[2]:.5f} N vs weight {weight:.5f} N")
+
+
+def test_no_contact_gives_the_unconstrained_solution(wp):
+    model, floor, cube, box_mesh = floor_and_box(drop=0.2)
+    pair = (body_collidable(model, cube, box_mesh), skin_collidable(floor))
+    a, b = model.state(), model.state()
+    ctl = model.control()
+    coupled = CoupledSolver(model, skins=[floor], contact_pairs=[pair])
+    plain = ImplicitEulerSolver(model)
+    for _ in range(10):
+        coupled.step(a, a, ctl, 0.01)
+        plain.step(b, b, ctl, 0.01)
+    assert len(coupled.last_contacts["gap"]) == 0
+    assert np.array_equal(a.body_q, b.body_q) and np.array_equal(a.body_qd, b.body_qd)
+
+
+def test_ball_pressed_into_skin_pushes_fem_and_body(wp):
+    """A kinematic ball pushed into the Figure 2 skin: both masters move, and their momentum equals
+    the sum of the contact impulses (the ball is the only outside agent)."""
+    b = ModelBuilder(gravity=(0.0, 0.0, 0.0))
+    body_mesh = box((0.05, 0.05, 0.05), (-0.06, 0.0, 0.0))
+    body = b.add_body(mesh=body_mesh, density=1000.0, name="bone")
+    X, E = box_hex_mesh((2, 1, 1), (0.1, 0.1, 0.1), origin=(0.01, -0.05, -0.05))
+    fem = b.add_fem(X, E, NeoHookeanMaterial(mu=3e4, kappa=3e5), density=1000.0, name="flesh")
+    r = 0.03
+    z0 = 0.055 + r + 0.0005
+    speed = 0.05
+    ball = b.add_body(kind="kinematic", path=lambda t: ((0.0, 0.0, z0 - speed * t), (0.0, 0.0, 0.0, 1.0)), position=(0.0, 0.0, z0), name="ball")
+    model = b.finalize("cpu", scalar="float64")
+    skin = ModelSkin(model, grid_box((0.11, 0.055, 0.055), divisions=6), bodies=[body], body_meshes=[body_mesh], fems=[fem],
+                     max_influences=2, name="skin")
+    ball_mesh = icosphere(r, (0.0, 0.0, z0), subdivisions=2)
+    solver = CoupledSolver(model, skins=[skin], contact_pairs=[(skin_collidable(skin), body_collidable(model, ball, ball_mesh))], margin=1e-3)
+    st = model.state()
+    ctl = model.control()
+    impulse = np.zeros(3)
+    for _ in range(20):
+        solver.step(st, st, ctl, 0.005)
+        c = solver.last_contacts
+        # contact impulses act on the skin along +n of the ball's surface (outwards from the ball)
+        impulse += (c["impulse"][:, None] * c["normal"]).sum(0)
+    assert st.body_qd[body, 2] < 0 and st.node_qd[:, 2].mean() < 0  # both pushed down
+    p = total_momentum(model, st)
+    assert np.allclose(p, impulse, rtol=1e-6, atol=1e-9 * np.abs(impulse).max())
+    assert impulse[2] < 0
