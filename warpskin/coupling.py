@@ -367,8 +367,11 @@ _CONTACT_FIELDS = {"pair": (np.int64, ()), "vertex": (np.int64, ()), "face": (np
 
 
 def _empty_contacts():
-    """Contacts as arrays: pair index, vertex of A, face of B, normal (k, 3), gap (m), point on B (k, 3)."""
-    return {k: np.zeros((0, *shape), dt) for k, (dt, shape) in _CONTACT_FIELDS.items()}
+    """Contacts as arrays: pair index, vertex of A, face of B, normal (k, 3), gap (m), point on B (k, 3),
+    impulse (k,) N·s and force (k, 3) N on A."""
+    out = {k: np.zeros((0, *shape), dt) for k, (dt, shape) in _CONTACT_FIELDS.items()}
+    out.update(impulse=np.zeros(0), force=np.zeros((0, 3)))
+    return out
 
 
 def skin_state_points(solver: CoupledSolver, state):
