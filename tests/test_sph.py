@@ -1,0 +1,153 @@
+"""SPH liquid: neighbour search, kernels, hydrostatics, boundaries and bad input (Warp CPU device)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from warpskin.errors import InputError, MeshError
+from warpskin.io.trimesh import TriMesh
+from warpskin.sph import (
+    FluidParams, MeshBoundary, NeighborGrid, WCSPHSolver, box_mesh, seed_box, seed_mesh, sphere_mesh,
+)
+
+
+def cubic_w_ref(r, H):
+    """Cubic spline in support-radius form, written out independently (Monaghan 1992, 3-D)."""
+    h = H / 2.0
+    q = r / h  # q in [0, 2]
+    sigma = 1.0 / (math.pi * h**3)
+    w = np.where(q < 1.0, 1.0 - 1.5 * q**2 + 0.75 * q**3, np.where(q < 2.0, 0.25 * (2.0 - q) ** 3, 0.0))
+    return sigma * w
+
+
+def brute_pairs(q, p, radius, period=None):
+    d = q[:, None, :] - p[None, :, :]
+    if period is not None:
+        L = np.asarray(period, float)
+        per = L > 0
+        d[..., per] -= L[per] * np.round(d[..., per] / L[per])
+    r = np.linalg.norm(d, axis=2)
+    return r
+
+
+@pytest.mark.parametrize("period", [None, (0.06, 0.0, 0.05)])
+def test_hashgrid_neighbours_equal_brute_force(wp, period):
+    rng = np.random.default_rng(1)
+    if period is None:
+        pts = rng.uniform(-0.05, 0.03, (700, 3))  # mostly negative coordinates (warp#1256)
+    else:
+        pts = rng.uniform(0.0, 1.0, (700, 3)) * np.array([0.06, 0.08, 0.05]) - np.array([0.0, 0.04, 0.0])
+    qs = np.concatenate([pts[:200], rng.uniform(-0.06, 0.04, (100, 3))])
+    if period is not None:  # periodic queries must lie in the periodic box (the solver wraps positions)
+        qs[:, 0] = np.mod(qs[:, 0], 0.06)
+        qs[:, 2] = np.mod(qs[:, 2], 0.05)
+    radius = 0.011
+    P = wp.array(pts.astype(np.float32), dtype=wp.vec3)
+    Q = wp.array(qs.astype(np.float32), dtype=wp.vec3)
+    grid = NeighborGrid(P, radius, period=period)
+    grid.build()
+    offsets, ids = grid.lists(Q)
+    r = brute_pairs(qs.astype(np.float32).astype(np.float64), pts.astype(np.float32).astype(np.float64), radius, period)
+    checked = 0
+    for i in range(len(qs)):
+        got = set(ids[offsets[i]:offsets[i + 1]].tolist())
+        want = set(np.nonzero(r[i] < radius)[0].tolist())
+        ambiguous = set(np.nonzero(np.abs(r[i] - radius) < 1e-6)[0].tolist())  # float32 ties
+        assert got - ambiguous == want - ambiguous, f"query {i}"
+        assert len(got) == offsets[i + 1] - offsets[i], "duplicates in a neighbour list"
+        checked += len(want)
+    assert checked > 1000  # the test exercised many pairs
+
+
+def test_density_matches_float64_reference(wp):
+    """Warp summation density (fluid + periodic images) against a float64 NumPy sum of the cubic spline."""
+    rng = np.random.default_rng(2)
+    dx, L = 0.01, 0.06
+    x = seed_box((0, 0, 0), (L, L, L), dx) + rng.normal(0, 0.15 * dx, (216, 3))
+    x = np.mod(x, L)
+    p = FluidParams(dx=dx, gravity=(0, 0, 0))
+    s = WCSPHSolver(p, x, period=(L, L, L), domain_lo=(0, 0, 0))
+    xf = s.positions()
+    r = brute_pairs(xf, xf, p.H, (L, L, L))
+    ref = p.mass * cubic_w_ref(r, p.H).sum(1)
+    np.testing.assert_allclose(s.densities(), ref, rtol=2e-5)
+    # the particle mass makes a perfect lattice sit at the rest density
+    lat = seed_box((0, 0, 0), (L, L, L), dx)
+    s2 = WCSPHSolver(p, lat, period=(L, L, L), domain_lo=(0, 0, 0))
+    np.testing.assert_allclose(s2.densities(), p.rho0, rtol=1e-5)
+
+
+def test_hydrostatic_tank_pressure_and_rest(wp):
+    """Tank 0.1 × 0.1 × 0.05 m, water column D = 0.1 m: p = ρ g (H − y), no spurious motion."""
+    dx, D, W, Z, g = 0.01, 0.1, 0.1, 0.05, 9.81
+    p = FluidParams(dx=dx, viscosity=1.0, max_speed=math.sqrt(2 * g * D), gravity=(0, -g, 0))
+    x = seed_box((dx / 2, dx / 2, dx / 2), (W - dx / 2, D + dx / 2, Z - dx / 2), dx)
+    tank = box_mesh((0, 0, 0), (W, 1.5 * D, Z), spacing=dx)
+    wall = MeshBoundary(tank, spacing=dx)
+    s = WCSPHSolver(p, x, boundaries=[wall])
+    s.damping = 100.0  # settle the seeded lattice (gravity ramped in over 0.1 s) ...
+    for f in range(30):
+        s.gravity = (0.0, -g * min(1.0, (f + 1) / 10), 0.0)
+        s.advance(0.01)
+    s.damping = 0.0  # ... then let it go: nothing may start to move
+    x_free = s.positions()
+    yy = np.linspace(0.25 * D, 0.75 * D, 6)
+    probes = np.array([[px, y, pz] for y in yy for px in (0.035, 0.05, 0.065) for pz in (0.02, 0.03)])
+    pr = []
+    for _ in range(5):
+        s.advance(0.01)
+        pr.append(s.probe_pressures(probes))
+    pr = np.mean(pr, axis=0).reshape(len(yy), -1).mean(1)
+    y = s.positions()[:, 1]
+    surface = y[y > y.max() - 0.5 * dx].mean() + 0.5 * dx  # free surface half a spacing above the top layer
+    ref = p.rho0 * g * (surface - yy)
+    err = np.abs(pr - ref) / (p.rho0 * g * D)
+    assert err.max() < 0.06, (pr, ref)
+    # no flow: the column as a whole stays put, and what moves is the slow re-packing of the seeded
+    # cubic lattice near the walls (measured ≈ 3 % of √(gD), a known WCSPH/Akinci artefact at 10
+    # particles per depth) — it neither grows nor carries any particle half a spacing in 0.05 s
+    disp = np.linalg.norm(s.positions() - x_free, axis=1)
+    u_net = np.sqrt((disp**2).mean()) / 0.05
+    print("hydrostatic: max probe error %.3f ρgD, rms net velocity %.4f m/s, max displacement %.3f dx"
+          % (err.max(), u_net, disp.max() / dx))
+    assert u_net < 0.05 * math.sqrt(g * D)
+    assert disp.max() < 0.5 * dx
+    assert np.linalg.norm(s.velocities().mean(0)) < 0.005 * math.sqrt(g * D)  # no bulk motion
+    assert s.count_leaks() == 0
+
+
+def test_seed_mesh_fills_closed_mesh(wp):
+    R, dx = 0.02, 0.004
+    sphere = sphere_mesh((0.01, -0.02, 0.0), R, subdivisions=3)
+    assert sphere.volume() > 0
+    x = seed_mesh(sphere, dx)
+    r = np.linalg.norm(x - np.array([0.01, -0.02, 0.0]), axis=1)
+    assert r.max() <= R - dx * 0.99
+    # the lattice points of the ball of radius R − dx: volume/dx³ within lattice-counting noise
+    expect = 4 / 3 * math.pi * (R - dx) ** 3 / dx**3
+    assert abs(len(x) - expect) < 0.1 * expect
+
+
+def test_bad_input_errors(wp):
+    dx = 0.01
+    box = box_mesh((0, 0, 0), (0.1, 0.1, 0.1), spacing=dx)
+    open_mesh = TriMesh(box.points, box.faces[:-2], name="lidless")
+    with pytest.raises(MeshError, match="lidless.*closed"):
+        MeshBoundary(open_mesh, spacing=dx)
+    with pytest.raises(MeshError, match="closed"):
+        seed_mesh(open_mesh, dx)
+    p = FluidParams(dx=dx)
+    x = seed_box((0.01, 0.01, 0.01), (0.09, 0.09, 0.09), dx)
+    x_out = np.concatenate([x, [[0.15, 0.05, 0.05]]])
+    with pytest.raises(InputError, match=r"outside boundary 'box'.*particle %d" % len(x)):
+        WCSPHSolver(p, x_out, boundaries=[MeshBoundary(box, spacing=dx)])
+    s = WCSPHSolver(p, x, boundaries=[MeshBoundary(box, spacing=dx)])
+    limit = p.dt_limit(0.0)
+    with pytest.raises(InputError, match="above the CFL limit"):
+        s.step(2.0 * limit)
+    s.step(0.9 * limit)  # below the limit it runs
+    with pytest.raises(InputError, match="viscosity"):
+        FluidParams(dx=dx, viscosity=-1.0)
+    with pytest.raises(InputError, match="kernel"):
+        FluidParams(dx=dx, kernel="gauss")

@@ -1,0 +1,338 @@
+"""Weakly compressible SPH (Becker & Teschner 2007) with moving triangle-mesh boundaries.
+
+One sub-step (time t → t + dt, the walls at their positions at t):
+
+1. hash-grid the fluid; density ρ_i = Σ m W + Σ ψ_b W (summation, with Akinci boundary particles);
+2. Tait pressure; pressure acceleration; Morris laminar viscosity (walls no-slip unless μ_wall = 0);
+3. v += dt (a + g); XSPH advection velocity (optional); x += dt v̂ (wrapped on periodic axes);
+4. the walls move to t + dt (linear interpolation of the mesh vertices over the outer step), their
+   boundary particles follow, the BVHs refit and the boundary volumes are recomputed;
+5. the position guard puts any particle that crossed (or came nearer than a margin to) a wall back
+   inside and gives it the wall velocity.
+
+:meth:`WCSPHSolver.advance` takes as many sub-steps as the CFL limit needs (including the walls'
+speed); on CUDA the sub-steps of an outer step are captured in a CUDA graph and replayed.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..errors import InputError, SimulationError
+from . import terms as T
+from .boundary import MeshBoundary
+from .neighbors import NeighborGrid, periodic_shifts
+from .params import FluidParams
+
+
+class FluidState:
+    """Device arrays of the particles: x (n,) vec3 m, v (n,) vec3 m/s, rho (n,) kg/m³, p (n,) Pa."""
+
+    def __init__(self, wp, positions, velocities, device):
+        n = len(positions)
+        self.x = wp.array(positions.astype(np.float32), dtype=wp.vec3, device=device)
+        self.v = wp.array(velocities.astype(np.float32), dtype=wp.vec3, device=device)
+        self.v_adv = wp.zeros(n, dtype=wp.vec3, device=device)
+        self.a = wp.zeros(n, dtype=wp.vec3, device=device)
+        self.rho = wp.zeros(n, dtype=float, device=device)
+        self.p = wp.zeros(n, dtype=float, device=device)
+
+
+class WCSPHSolver:
+    """A WCSPH liquid of particles at ``positions`` (n, 3) (m) inside/around ``boundaries``.
+
+    params: :class:`FluidParams`. velocities: (n, 3) m/s (default 0). period: (3,) periodic box
+    lengths (m), 0 = not periodic, with ``domain_lo`` (3,) its lower corner. use_graph: capture the
+    sub-steps in a CUDA graph (default: on CUDA devices).
+
+    Raises InputError for non-finite positions, or particles outside a closed container boundary or
+    inside a closed obstacle (listing the first offender).
+    """
+
+    def __init__(self, params: FluidParams, positions, *, boundaries=(), velocities=None, device="cpu",
+                 period=None, domain_lo=None, use_graph=None):
+        from ..device import init_warp, resolve_device
+
+        self.wp = wp = init_warp()
+        self.device = resolve_device(device)
+        if not isinstance(params, FluidParams):
+            raise InputError("WCSPHSolver: params must be a FluidParams")
+        self.params = params
+        x0 = np.asarray(positions, dtype=np.float64)
+        if x0.ndim != 2 or x0.shape[1] != 3 or len(x0) == 0:
+            raise InputError(f"WCSPHSolver: positions must be an (n, 3) array with n ≥ 1, got shape {x0.shape}")
+        bad = ~np.isfinite(x0).all(1)
+        if bad.any():
+            raise InputError(f"WCSPHSolver: particle {int(np.nonzero(bad)[0][0])} has a non-finite position")
+        v0 = np.zeros_like(x0) if velocities is None else np.asarray(velocities, dtype=np.float64)
+        if v0.shape != x0.shape or not np.isfinite(v0).all():
+            raise InputError(f"WCSPHSolver: velocities must be finite with shape {x0.shape}")
+        self.boundaries = list(boundaries)
+        for b in self.boundaries:
+            if not isinstance(b, MeshBoundary):
+                raise InputError(f"WCSPHSolver: boundaries must be MeshBoundary objects (got {type(b).__name__})")
+        self._check_sides(x0)
+
+        dev = self.device
+        self.n = len(x0)
+        self.mass = params.mass
+        self.state = FluidState(wp, x0, v0, dev)
+        # the kernels and wrappers read these names from the solver
+        self.x, self.v, self.v_adv, self.a, self.rho, self.p = (
+            self.state.x, self.state.v, self.state.v_adv, self.state.a, self.state.rho, self.state.p)
+        self.period = wp.vec3(*(np.zeros(3) if period is None else np.asarray(period, dtype=np.float64)))
+        self.lo = wp.vec3(*(np.zeros(3) if domain_lo is None else np.asarray(domain_lo, dtype=np.float64)))
+        self.shifts = wp.array(periodic_shifts(period), dtype=wp.vec3, device=dev)
+        if period is not None and (np.asarray(period) > 0).any():
+            if np.asarray(period)[np.asarray(period) > 0].min() <= 2.0 * params.H:
+                raise InputError(f"WCSPHSolver: a periodic length must exceed twice the support radius {params.H} m")
+        self.dt = wp.zeros(1, dtype=float, device=dev)
+
+        # boundary particles of all walls in one array
+        offset = 0
+        for b in self.boundaries:
+            b._allocate(wp, dev, offset)
+            offset += b.particle_count
+        self.nb = offset
+        self.xb = wp.zeros(max(1, self.nb), dtype=wp.vec3, device=dev)
+        self.vb = wp.zeros(max(1, self.nb), dtype=wp.vec3, device=dev)
+        self.psi = wp.zeros(max(1, self.nb), dtype=float, device=dev)
+        self.fb = wp.zeros(max(1, self.nb), dtype=wp.vec3, device=dev)
+        self.fgrid = NeighborGrid(self.x, params.H, period=period, device=dev)
+        self.bgrid = NeighborGrid(self.xb, params.H, period=period, device=dev)
+        for b in self.boundaries:
+            T.update_boundary_particles(wp, b, self.xb, self.vb)
+        self._boundary_volumes()
+
+        self._speed = wp.zeros(1, dtype=float, device=dev)
+        self._bad = wp.zeros(1, dtype=wp.int32, device=dev)
+        self._graphs = {}
+        self._fractions_by_n = {}
+        self.use_graph = self.device.is_cuda if use_graph is None else bool(use_graph)
+        self.time = 0.0
+        self.step_count = 0
+        self.last_substeps = 0
+        #: gravity (3,) m/s² and settling damping ζ (1/s) of the next advance() (may be changed between calls)
+        self.gravity = tuple(float(g) for g in params.gravity)
+        self.damping = 0.0
+        # the density and pressure of the seeded state, for output before the first step
+        self.fgrid.build()
+        T.density(wp, self, params)
+        T.pressure(wp, self, params)
+
+    # ----- checks ---------------------------------------------------------------------------------
+    def _check_sides(self, x0):
+        from .seeding import signed_distances
+
+        for b in self.boundaries:
+            if not b.closed:
+                continue
+            d = signed_distances(b.mesh, x0, device=self.device if hasattr(self, "device") else "cpu")
+            wrong = d >= 0 if b.container else d <= 0
+            if wrong.any():
+                i = int(np.nonzero(wrong)[0][0])
+                where = "outside" if b.container else "inside"
+                raise InputError(
+                    f"WCSPHSolver: {int(wrong.sum())} particles are seeded {where} boundary {b.name!r}; first is "
+                    f"particle {i} at {x0[i].tolist()} m (signed distance {d[i]:.3g} m)")
+
+    def _boundary_volumes(self):
+        if self.nb == 0:
+            return
+        self.bgrid.build()
+        T.boundary_volumes(self.wp, self, self.params)
+
+    # ----- speeds and time-step limits ------------------------------------------------------------
+    def max_fluid_speed(self) -> float:
+        """Largest particle speed (m/s) (host read)."""
+        self._speed.zero_()
+        from ..kernels import sph as K
+
+        self.wp.launch(K.max_speed, dim=self.n, inputs=[self.v], outputs=[self._speed], device=self.device)
+        return float(self._speed.numpy()[0])
+
+    def max_wall_speed(self, duration: float) -> float:
+        """Largest vertex speed (m/s) of the pending boundary moves over ``duration`` s."""
+        u = 0.0
+        for b in self.boundaries:
+            if b._target is not None:
+                u = max(u, float(np.linalg.norm(b._target - b._points, axis=1).max()) / duration)
+        return u
+
+    def dt_limit(self, duration: float | None = None) -> float:
+        """CFL time-step limit (s) for the current fluid speed and the walls' speed over the next
+        ``duration`` s."""
+        u = self.max_fluid_speed()
+        if duration:
+            u = max(u, self.max_wall_speed(duration))
+        return self.params.dt_limit(u)
+
+    # ----- stepping -------------------------------------------------------------------------------
+    def step(self, dt: float):
+        """One sub-step of ``dt`` s. Raises InputError if dt exceeds the CFL limit."""
+        self.advance(dt, substeps=1)
+
+    def advance(self, duration: float, *, substeps: int | None = None):
+        """Advance ``duration`` s; walls with a target (:meth:`MeshBoundary.set_target`) move there
+        linearly. ``substeps`` None: as many as the CFL limit needs; an explicit count whose dt
+        exceeds the limit raises InputError."""
+        if not (duration > 0 and math.isfinite(duration)):
+            raise InputError(f"advance: duration must be a positive number of seconds (got {duration!r})")
+        u_fluid = self.max_fluid_speed()
+        if not math.isfinite(u_fluid) or u_fluid > self.params.c0:
+            raise SimulationError(
+                f"SPH became unstable before step {self.step_count} (t = {self.time:.6g} s): the fastest particle "
+                f"moves at {u_fluid:.3g} m/s, above the speed of sound {self.params.c0:.3g} m/s (lower dt or raise c0)")
+        u = max(u_fluid, self.max_wall_speed(duration))
+        limit = self.params.dt_limit(u)
+        if substeps is None:
+            n = max(1, int(math.ceil(duration / limit * (1.0 - 1e-9))))
+        else:
+            n = int(substeps)
+            if n < 1:
+                raise InputError(f"advance: substeps must be ≥ 1 (got {substeps})")
+            if duration / n > limit * (1.0 + 1e-6):
+                raise InputError(
+                    f"time step {duration / n:.4g} s is above the CFL limit {limit:.4g} s (speed of sound "
+                    f"{self.params.c0:.3g} m/s, fastest particle/wall {u:.3g} m/s, h = {self.params.h:.3g} m)")
+        moving = tuple(b._target is not None for b in self.boundaries)
+        self._prepare(duration, n, moving)
+        if self.use_graph:
+            key = (n, duration, moving, self.gravity, self.damping)
+            graph = self._graphs.get(key)
+            if graph is None:
+                with self.wp.ScopedCapture(device=self.device) as cap:
+                    self._substeps(duration, n, moving)
+                graph = self._graphs[key] = cap.graph
+            self.wp.capture_launch(graph)
+        else:
+            self._substeps(duration, n, moving)
+        self._finish(duration, n, moving)
+
+    def _prepare(self, duration, n, moving):
+        wp = self.wp
+        self.dt.fill_(duration / n)
+        # one fractions array per sub-step count: captured graphs keep pointing at theirs
+        if n not in self._fractions_by_n:
+            self._fractions_by_n[n] = wp.array(((np.arange(n) + 1.0) / n).astype(np.float32), dtype=float,
+                                               device=self.device)
+        self._fractions = self._fractions_by_n[n]
+        for b, mv in zip(self.boundaries, moving):
+            b.d_hits.zero_()
+            b.d_force.zero_()
+            if mv:
+                wp.copy(b.d_begin, b.d_points)
+                b.d_end.assign(b._target.astype(np.float32))
+
+    def _substeps(self, duration, n, moving):
+        wp = self.wp
+        p = self.params
+        g = wp.vec3(*self.gravity)
+        margin_default = 0.25 * p.dx
+        any_moving = any(moving)
+        two_way = [b for b in self.boundaries if b.two_way]
+        for k in range(n):
+            self.fgrid.build()
+            T.density(wp, self, p)
+            T.pressure(wp, self, p)
+            T.pressure_acceleration(wp, self, p)
+            T.viscous_acceleration(wp, self, p)
+            if two_way:
+                T.wall_forces(wp, self, p)
+                for b in two_way:
+                    T.scatter_wall_forces(wp, self, b)
+            T.kick(wp, self, g, self.damping)
+            v_adv = T.advection_velocity(wp, self, p)
+            T.drift(wp, self, v_adv)
+            if any_moving:
+                for b, mv in zip(self.boundaries, moving):
+                    if mv:
+                        T.interpolate_mesh(wp, b, self._fractions, k, duration)
+                        T.update_boundary_particles(wp, b, self.xb, self.vb)
+                self._boundary_volumes()
+            for b in self.boundaries:
+                if b.guard:
+                    m = b.guard_margin if b.guard_margin is not None else margin_default
+                    # a particle moves < cfl·h per sub-step: only those within m + h of a wall can need the guard
+                    T.guard(wp, self, b, m, m + p.h)
+
+    def _finish(self, duration, n, moving):
+        from ..kernels import sph as K
+
+        wp = self.wp
+        for b, mv in zip(self.boundaries, moving):
+            if mv:
+                b._points = b._target
+                b._target = None
+                b.d_vel.zero_()
+                # boundary particles keep their positions; their velocity is the wall's (now at rest
+                # unless a new target is set)
+                T.update_boundary_particles(wp, b, self.xb, self.vb)
+            b.guard_hits = int(b.d_hits.numpy()[0])
+        self.time += duration
+        self.step_count += n
+        self.last_substeps = n
+        self._bad.fill_(self.n)
+        wp.launch(K.find_nonfinite, dim=self.n, inputs=[self.x, self.v], outputs=[self._bad], device=self.device)
+        i = int(self._bad.numpy()[0])
+        if i < self.n:
+            raise SimulationError(
+                f"SPH: particle {i} has a non-finite position or velocity after step {self.step_count} "
+                f"(t = {self.time:.6g} s)")
+
+    # ----- results --------------------------------------------------------------------------------
+    def positions(self) -> np.ndarray:
+        """(n, 3) float64 positions (m)."""
+        return self.x.numpy().astype(np.float64)
+
+    def velocities(self) -> np.ndarray:
+        """(n, 3) float64 velocities (m/s)."""
+        return self.v.numpy().astype(np.float64)
+
+    def densities(self) -> np.ndarray:
+        """(n,) densities (kg/m³) of the last sub-step's start."""
+        return self.rho.numpy().astype(np.float64)
+
+    def pressures(self) -> np.ndarray:
+        """(n,) pressures (Pa) of the last sub-step's start."""
+        return self.p.numpy().astype(np.float64)
+
+    def probe_pressures(self, points) -> np.ndarray:
+        """SPH-interpolated (Shepard-normalised) pressure (Pa) at points (k, 3) (m), from the
+        current positions and the last computed densities and pressures."""
+        pts = np.asarray(points, dtype=np.float32).reshape(-1, 3)
+        probes = self.wp.array(pts, dtype=self.wp.vec3, device=self.device)
+        out = self.wp.zeros(len(pts), dtype=float, device=self.device)
+        self.fgrid.build()
+        T.probe_pressures(self.wp, self, self.params, probes, out)
+        return out.numpy().astype(np.float64)
+
+    def count_leaks(self, boundary: MeshBoundary | None = None) -> int:
+        """Particles now on the wrong side of the closed boundaries (outside a container, inside an
+        obstacle); the per-particle flags of the last call are in ``self.leaked`` (n,) bool."""
+        from ..kernels import sph as K
+
+        wp = self.wp
+        flags = np.zeros(self.n, bool)
+        for b in [boundary] if boundary is not None else self.boundaries:
+            if not b.closed:
+                if boundary is not None:
+                    raise InputError(f"count_leaks: boundary {b.name!r} is not a closed mesh")
+                continue
+            out = wp.zeros(self.n, dtype=wp.int32, device=self.device)
+            cnt = wp.zeros(1, dtype=wp.int32, device=self.device)
+            wp.launch(K.count_outside, dim=self.n, inputs=[b.wmesh.id, int(b.container), 1.0e6, self.x],
+                      outputs=[out, cnt], device=self.device)
+            flags |= out.numpy().astype(bool)
+        self.leaked = flags
+        return int(flags.sum())
+
+    def wall_vertex_forces(self, boundary: MeshBoundary) -> np.ndarray:
+        """Fluid force (N) on each vertex of a ``two_way`` boundary, averaged over the sub-steps of the
+        last :meth:`advance`: pressure and viscous forces of the boundary particles, distributed to
+        the vertices by their barycentric weights (pass through Gᵀ to reach the skin's masters)."""
+        if not boundary.two_way:
+            raise InputError(f"wall_vertex_forces: boundary {boundary.name!r} was not made with two_way=True")
+        return boundary.d_force.numpy().astype(np.float64) / max(1, self.last_substeps)
