@@ -151,3 +151,38 @@ def test_bad_input_errors(wp):
         FluidParams(dx=dx, viscosity=-1.0)
     with pytest.raises(InputError, match="kernel"):
         FluidParams(dx=dx, kernel="gauss")
+
+
+def test_bolus_in_squeezed_closed_mesh_does_not_leak(wp):
+    """A bolus in a closed box whose lid is pushed down to half the height and back (0.4 s) loses no
+    particle: checked with the mesh leak counter and, independently, against the analytic box."""
+    dx = 0.005
+    lo, hi = np.array([0.0, 0.0, 0.0]), np.array([0.05, 0.04, 0.03])
+    box = box_mesh(lo, hi, spacing=dx, name="mouth")
+    x0 = seed_box(lo + 0.5 * dx, np.array([hi[0], 0.45 * hi[1], hi[2]]) - 0.5 * dx, dx)
+    p = FluidParams(dx=dx, viscosity=0.05, max_speed=0.5, gravity=(0, -9.81, 0))
+    wall = MeshBoundary(box, spacing=dx)
+    s = WCSPHSolver(p, x0, boundaries=[wall])
+    n_frames, T = 20, 0.4
+    lowest = 1.0
+    for f in range(n_frames):
+        t = (f + 1) * T / n_frames
+        height = 1.0 - 0.5 * math.sin(math.pi * t / T)  # 1 → 0.5 → 1
+        target = box.points.copy()
+        target[:, 1] *= height
+        wall.set_target(target)
+        s.advance(T / n_frames)
+        lowest = min(lowest, height)
+        x = s.positions()
+        top = hi[1] * height
+        inside = (x[:, 0] > lo[0]) & (x[:, 0] < hi[0]) & (x[:, 1] > 0) & (x[:, 1] < top) & (x[:, 2] > lo[2]) & (x[:, 2] < hi[2])
+        assert inside.all(), f"frame {f}: {int((~inside).sum())} particles outside the box"
+        assert s.count_leaks() == 0, f"frame {f}"
+        if f == n_frames // 2 - 1:
+            assert x[:, 1].max() < 0.5 * hi[1] + 1e-9  # the bolus really was squeezed flat
+            # the boundary particles moved with the mesh (barycentric binding, NumPy reference)
+            xb = s.xb.numpy()[: wall.particle_count]
+            ref = np.einsum("kc,kcd->kd", wall.bary, target[box.faces[wall.face]])
+            np.testing.assert_allclose(xb, ref, atol=1e-6)
+    assert lowest == pytest.approx(0.5, abs=1e-9)
+    assert s.n == len(x0) and np.isfinite(s.positions()).all()
