@@ -186,3 +186,52 @@ def test_bolus_in_squeezed_closed_mesh_does_not_leak(wp):
             np.testing.assert_allclose(xb, ref, atol=1e-6)
     assert lowest == pytest.approx(0.5, abs=1e-9)
     assert s.n == len(x0) and np.isfinite(s.positions()).all()
+
+
+def plates_mesh(Lx, Lz, L, dx):
+    """Two plates y = 0 and y = L over [0, Lx] × [0, Lz], normals out of the channel."""
+    nx, nz = int(round(Lx / dx)), int(round(Lz / dx))
+    gx, gz = np.linspace(0, Lx, nx + 1), np.linspace(0, Lz, nz + 1)
+    X, Zg = np.meshgrid(gx, gz, indexing="ij")
+    pts, faces = [], []
+    for k, (y, flip) in enumerate([(0.0, False), (L, True)]):
+        pts.append(np.stack([X.ravel(), np.full(X.size, y), Zg.ravel()], 1))
+        v = np.arange(X.size).reshape(nx + 1, nz + 1) + k * X.size
+        a, b, c, d = v[:-1, :-1], v[1:, :-1], v[:-1, 1:], v[1:, 1:]
+        f = np.concatenate([np.stack([a, b, d], -1).reshape(-1, 3), np.stack([a, d, c], -1).reshape(-1, 3)])
+        faces.append(f[:, [0, 2, 1]] if flip else f)
+    return TriMesh(np.concatenate(pts), np.concatenate(faces), name="plates")
+
+
+def poiseuille_series(y, t, F, nu, L, terms=50):
+    """Morris et al. 1997 eq. 21: start-up plane Poiseuille flow between no-slip plates 0 and L."""
+    u = F / (2 * nu) * y * (L - y)
+    for n in range(terms):
+        k = 2 * n + 1
+        u -= 4 * F * L**2 / (nu * math.pi**3 * k**3) * np.sin(k * math.pi * y / L) * math.exp(-(k**2) * math.pi**2 * nu * t / L**2)
+    return u
+
+
+def test_poiseuille_channel_flow_profile(wp):
+    """Plane Poiseuille flow (Morris 1997: ν = 1e-6 m²/s, L = 1 mm, F = 2e-4 m/s²), periodic in x, z:
+    the profile at t = 0.5 s (≈ steady) within 5 % of the analytic u_max = FL²/(8ν) = 25 µm/s."""
+    L, nu, F = 1e-3, 1e-6, 2e-4
+    dx = L / 20
+    Lx, Lz = 8 * dx, 5 * dx
+    p = FluidParams(dx=dx, rho0=1000.0, viscosity=nu * 1000.0, sound_speed=0.04, gravity=(F, 0, 0),
+                    clamp_pressure=False)
+    x0 = seed_box((0, 0.5 * dx, 0), (Lx, L - 0.5 * dx, Lz), dx)
+    wall = MeshBoundary(plates_mesh(Lx, Lz, L, dx), spacing=dx, require_closed=False, guard=False)
+    xb = wall.sample_positions()
+    wall.keep_samples((xb[:, 0] < Lx - 1e-9) & (xb[:, 2] < Lz - 1e-9))  # periodic duplicates
+    s = WCSPHSolver(p, x0, boundaries=[wall], period=(Lx, 0, Lz), domain_lo=(0, 0, 0))
+    s.advance(0.5)
+    x, v = s.positions(), s.velocities()
+    ref = poiseuille_series(x[:, 1], s.time, F, nu, L)
+    umax = F * L**2 / (8 * nu)
+    # layer averages (each layer of 40 particles) against the analytic profile at the layer height
+    ys = np.round(x0[:, 1] / dx).astype(int)
+    err = max(abs(v[ys == k, 0].mean() - ref[ys == k].mean()) for k in np.unique(ys)) / umax
+    print("poiseuille: max layer error %.3f u_max after %d sub-steps" % (err, s.step_count))
+    assert err < 0.05
+    assert np.abs(v[:, 1:]).max() < 0.05 * umax  # no cross-flow

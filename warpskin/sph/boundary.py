@@ -52,6 +52,21 @@ class MeshBoundary:
     def particle_count(self) -> int:
         return len(self.face)
 
+    def sample_positions(self) -> np.ndarray:
+        """Boundary particle positions (k, 3) (m) on the current mesh."""
+        return np.einsum("kc,kcd->kd", self.bary, self._points[self.mesh.faces[self.face]])
+
+    def keep_samples(self, mask):
+        """Keep only the boundary particles where ``mask`` (k,) is true, e.g. to drop the duplicate
+        samples on the far edges of a periodic wall. Call before building the solver."""
+        mask = np.asarray(mask, dtype=bool)
+        if mask.shape != self.face.shape:
+            raise InputError(f"boundary {self.name!r}: keep_samples mask must have shape {self.face.shape}")
+        if hasattr(self, "offset"):
+            raise InputError(f"boundary {self.name!r}: keep_samples must be called before the solver is built")
+        self.face = self.face[mask]
+        self.bary = self.bary[mask]
+
     @property
     def points(self) -> np.ndarray:
         """Current mesh vertex positions (n, 3) (m)."""
