@@ -530,6 +530,174 @@ def find_nonfinite(x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3), first
 
 
 # --------------------------------------------------------------------------------------------------
+# DFSPH (Bender & Koschier 2015): divergence-free and constant-density velocity projections
+# --------------------------------------------------------------------------------------------------
+@wp.kernel
+def dfsph_alpha(
+    fgrid: wp.uint64,
+    x: wp.array(dtype=wp.vec3),
+    rho: wp.array(dtype=float),
+    mass: float,
+    bgrid: wp.uint64,
+    xb: wp.array(dtype=wp.vec3),
+    psi: wp.array(dtype=float),
+    nb: int,
+    H: float,
+    kind: int,
+    shifts: wp.array(dtype=wp.vec3),
+    alpha: wp.array(dtype=float),
+):
+    """α_i = ρ_i / (|Σ_j m∇W_ij + Σ_b ψ_b∇W_ib|² + Σ_j |m∇W_ij|²) (m⁵/kg)."""
+    i = wp.tid()
+    xi = x[i]
+    gsum = wp.vec3(0.0)
+    g2 = float(0.0)
+    for s in range(shifts.shape[0]):
+        xs = xi + shifts[s]
+        q = wp.hash_grid_query(fgrid, xs, H)
+        j = int(0)
+        while wp.hash_grid_query_next(q, j):
+            d = xs - x[j]
+            r = wp.length(d)
+            if r < H and j != i:
+                g = mass * kernel_grad(d, r, H, kind)
+                gsum += g
+                g2 += wp.dot(g, g)
+        if nb > 0:
+            qb = wp.hash_grid_query(bgrid, xs, H)
+            b = int(0)
+            while wp.hash_grid_query_next(qb, b):
+                d = xs - xb[b]
+                r = wp.length(d)
+                if r < H:
+                    gsum += psi[b] * kernel_grad(d, r, H, kind)
+    den = wp.dot(gsum, gsum) + g2
+    a = float(0.0)
+    if den > 1.0e-9 * mass * mass / (H * H * H * H * H * H * H * H):
+        a = rho[i] / den
+    alpha[i] = a
+
+
+@wp.kernel
+def density_rate(
+    fgrid: wp.uint64,
+    x: wp.array(dtype=wp.vec3),
+    v: wp.array(dtype=wp.vec3),
+    mass: float,
+    bgrid: wp.uint64,
+    xb: wp.array(dtype=wp.vec3),
+    vb: wp.array(dtype=wp.vec3),
+    psi: wp.array(dtype=float),
+    nb: int,
+    H: float,
+    kind: int,
+    shifts: wp.array(dtype=wp.vec3),
+    drho: wp.array(dtype=float),
+):
+    """Dρ_i/Dt = Σ_j m (v_i − v_j)·∇W_ij + Σ_b ψ_b (v_i − v_b)·∇W_ib (kg/m³/s)."""
+    i = wp.tid()
+    xi = x[i]
+    vi = v[i]
+    r_ = float(0.0)
+    for s in range(shifts.shape[0]):
+        xs = xi + shifts[s]
+        q = wp.hash_grid_query(fgrid, xs, H)
+        j = int(0)
+        while wp.hash_grid_query_next(q, j):
+            d = xs - x[j]
+            r = wp.length(d)
+            if r < H and j != i:
+                r_ += mass * wp.dot(vi - v[j], kernel_grad(d, r, H, kind))
+        if nb > 0:
+            qb = wp.hash_grid_query(bgrid, xs, H)
+            b = int(0)
+            while wp.hash_grid_query_next(qb, b):
+                d = xs - xb[b]
+                r = wp.length(d)
+                if r < H:
+                    r_ += psi[b] * wp.dot(vi - vb[b], kernel_grad(d, r, H, kind))
+    drho[i] = r_
+
+
+@wp.kernel
+def dfsph_stiffness(
+    rho: wp.array(dtype=float),
+    drho: wp.array(dtype=float),
+    alpha: wp.array(dtype=float),
+    rho0: float,
+    dt: wp.array(dtype=float),
+    mode: int,
+    kappa: wp.array(dtype=float),
+    err: wp.array(dtype=float),
+):
+    """Stiffness κ_i (m²/s²) of one Jacobi iteration; err[0] += the compression it corrects (kg/m³).
+
+    mode 0 (constant density): κ = max(ρ_i + dt Dρ_i/Dt − ρ0, 0) α_i / dt²;
+    mode 1 (divergence-free): κ = max(Dρ_i/Dt, 0) α_i / dt (error counted as dt·Dρ/Dt)."""
+    i = wp.tid()
+    h = dt[0]
+    e = float(0.0)
+    k = float(0.0)
+    if mode == 0:
+        e = wp.max(rho[i] + h * drho[i] - rho0, 0.0)
+        k = e * alpha[i] / (h * h)
+    else:
+        e = wp.max(drho[i], 0.0) * h
+        k = e * alpha[i] / (h * h)
+    kappa[i] = k
+    wp.atomic_add(err, 0, e)
+
+
+@wp.kernel
+def accumulate(a: wp.array(dtype=float), b: wp.array(dtype=float)):
+    """a += b."""
+    i = wp.tid()
+    a[i] = a[i] + b[i]
+
+
+@wp.kernel
+def dfsph_correct_velocity(
+    fgrid: wp.uint64,
+    x: wp.array(dtype=wp.vec3),
+    rho: wp.array(dtype=float),
+    kappa: wp.array(dtype=float),
+    mass: float,
+    bgrid: wp.uint64,
+    xb: wp.array(dtype=wp.vec3),
+    psi: wp.array(dtype=float),
+    nb: int,
+    dt: wp.array(dtype=float),
+    H: float,
+    kind: int,
+    shifts: wp.array(dtype=wp.vec3),
+    v: wp.array(dtype=wp.vec3),
+):
+    """v_i −= dt (Σ_j m (κ_i/ρ_i + κ_j/ρ_j) ∇W_ij + Σ_b ψ_b (κ_i/ρ_i) ∇W_ib) (m/s)."""
+    i = wp.tid()
+    xi = x[i]
+    ki = kappa[i] / rho[i]
+    dv = wp.vec3(0.0)
+    for s in range(shifts.shape[0]):
+        xs = xi + shifts[s]
+        q = wp.hash_grid_query(fgrid, xs, H)
+        j = int(0)
+        while wp.hash_grid_query_next(q, j):
+            d = xs - x[j]
+            r = wp.length(d)
+            if r < H and j != i:
+                dv += mass * (ki + kappa[j] / rho[j]) * kernel_grad(d, r, H, kind)
+        if nb > 0 and ki > 0.0:
+            qb = wp.hash_grid_query(bgrid, xs, H)
+            b = int(0)
+            while wp.hash_grid_query_next(qb, b):
+                d = xs - xb[b]
+                r = wp.length(d)
+                if r < H:
+                    dv += psi[b] * ki * kernel_grad(d, r, H, kind)
+    v[i] = v[i] - dt[0] * dv
+
+
+# --------------------------------------------------------------------------------------------------
 # two-way coupling: fluid forces on the wall
 # --------------------------------------------------------------------------------------------------
 @wp.kernel

@@ -8,7 +8,7 @@ import pytest
 from warpskin.errors import InputError, MeshError
 from warpskin.io.trimesh import TriMesh
 from warpskin.sph import (
-    FluidParams, MeshBoundary, NeighborGrid, WCSPHSolver, box_mesh, seed_box, seed_mesh, sphere_mesh,
+    DFSPHSolver, FluidParams, MeshBoundary, NeighborGrid, WCSPHSolver, box_mesh, seed_box, seed_mesh, sphere_mesh,
 )
 
 
@@ -235,3 +235,28 @@ def test_poiseuille_channel_flow_profile(wp):
     print("poiseuille: max layer error %.3f u_max after %d sub-steps" % (err, s.step_count))
     assert err < 0.05
     assert np.abs(v[:, 1:]).max() < 0.05 * umax  # no cross-flow
+
+
+def test_dfsph_tank_is_incompressible(wp):
+    """DFSPH in the hydrostatic tank: mean density error ≤ 0.1 % (summation density of the
+    particles with a full neighbourhood) and pressure ρ g (H − y) within 5 % of ρgD."""
+    dx, D, W, Z, g = 0.01, 0.1, 0.1, 0.05, 9.81
+    p = FluidParams(dx=dx, viscosity=1.0, max_speed=math.sqrt(2 * g * D), gravity=(0, -g, 0))
+    x = seed_box((dx / 2, dx / 2, dx / 2), (W - dx / 2, D + dx / 2, Z - dx / 2), dx)
+    wall = MeshBoundary(box_mesh((0, 0, 0), (W, 1.5 * D, Z), spacing=dx), spacing=dx)
+    s = DFSPHSolver(p, x, boundaries=[wall])
+    for _ in range(30):
+        s.advance(0.01)
+    s.advance(0.005)
+    y = s.positions()[:, 1]
+    surface = y[y > y.max() - 0.5 * dx].mean() + 0.5 * dx
+    deep = y < surface - p.H - 0.5 * dx  # particles whose kernel support is inside the liquid
+    rho_err = np.abs(s.densities()[deep] - p.rho0).mean() / p.rho0
+    yy = np.linspace(0.25 * D, 0.75 * D, 6)
+    probes = np.array([[px, yv, pz] for yv in yy for px in (0.035, 0.05, 0.065) for pz in (0.02, 0.03)])
+    pr = s.probe_pressures(probes).reshape(len(yy), -1).mean(1)
+    perr = np.abs(pr - p.rho0 * g * (surface - yy)).max() / (p.rho0 * g * D)
+    print("dfsph: mean density error %.2e, max pressure error %.3f ρgD, iterations %s" % (rho_err, perr, s.last_iterations))
+    assert rho_err <= 1e-3
+    assert perr < 0.05
+    assert s.count_leaks() == 0

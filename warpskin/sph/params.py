@@ -158,12 +158,17 @@ class FluidParams:
     def mu_wall(self) -> float:
         return self.viscosity if self.wall_viscosity is None else float(self.wall_viscosity)
 
-    def dt_limit(self, speed: float = 0.0) -> float:
+    def dt_limit(self, speed: float = 0.0, *, incompressible: bool = False) -> float:
         """Largest stable time step (s) for particle/wall speeds up to ``speed`` (m/s).
 
-        min of 0.25·h/(c0 + U)·(cfl/0.25), 0.125·h²/ν and 0.25·√(h/|g|) (Morris et al. 1997)."""
+        Weakly compressible: min of cfl·h/(c0 + U) (cfl = 0.25 is Morris et al. 1997's), 0.125·h²/ν
+        and 0.25·√(h/|g|). Incompressible (DFSPH): the acoustic term is replaced by 0.2·dx/U
+        (SPlisHSPlasH's 0.4·cfl·2r with cfl = 0.5)."""
         h = self.h
-        dt = self.cfl * h / (self.c0 + max(speed, 0.0))
+        if incompressible:
+            dt = 0.2 * self.dx / speed if speed > 0 else math.inf
+        else:
+            dt = self.cfl * h / (self.c0 + max(speed, 0.0))
         nu = self.viscosity / self.rho0
         if nu > 0:
             dt = min(dt, 0.125 * h * h / nu)

@@ -167,7 +167,10 @@ class WCSPHSolver:
         u = self.max_fluid_speed()
         if duration:
             u = max(u, self.max_wall_speed(duration))
-        return self.params.dt_limit(u)
+        return self._dt_limit(u)
+
+    def _dt_limit(self, speed: float) -> float:
+        return self.params.dt_limit(speed)
 
     # ----- stepping -------------------------------------------------------------------------------
     def step(self, dt: float):
@@ -181,12 +184,12 @@ class WCSPHSolver:
         if not (duration > 0 and math.isfinite(duration)):
             raise InputError(f"advance: duration must be a positive number of seconds (got {duration!r})")
         u_fluid = self.max_fluid_speed()
-        if not math.isfinite(u_fluid) or u_fluid > self.params.c0:
+        if not math.isfinite(u_fluid) or u_fluid > self._speed_limit():
             raise SimulationError(
                 f"SPH became unstable before step {self.step_count} (t = {self.time:.6g} s): the fastest particle "
                 f"moves at {u_fluid:.3g} m/s, above the speed of sound {self.params.c0:.3g} m/s (lower dt or raise c0)")
         u = max(u_fluid, self.max_wall_speed(duration))
-        limit = self.params.dt_limit(u)
+        limit = self._dt_limit(u)
         if substeps is None:
             n = max(1, int(math.ceil(duration / limit * (1.0 - 1e-9))))
         else:
@@ -211,6 +214,9 @@ class WCSPHSolver:
             self._substeps(duration, n, moving)
         self._finish(duration, n, moving)
 
+    def _speed_limit(self) -> float:
+        return self.params.c0
+
     def _prepare(self, duration, n, moving):
         wp = self.wp
         self.dt.fill_(duration / n)
@@ -230,8 +236,6 @@ class WCSPHSolver:
         wp = self.wp
         p = self.params
         g = wp.vec3(*self.gravity)
-        margin_default = 0.25 * p.dx
-        any_moving = any(moving)
         two_way = [b for b in self.boundaries if b.two_way]
         for k in range(n):
             self.fgrid.build()
@@ -246,17 +250,23 @@ class WCSPHSolver:
             T.kick(wp, self, g, self.damping)
             v_adv = T.advection_velocity(wp, self, p)
             T.drift(wp, self, v_adv)
-            if any_moving:
-                for b, mv in zip(self.boundaries, moving):
-                    if mv:
-                        T.interpolate_mesh(wp, b, self._fractions, k, duration)
-                        T.update_boundary_particles(wp, b, self.xb, self.vb)
-                self._boundary_volumes()
-            for b in self.boundaries:
-                if b.guard:
-                    m = b.guard_margin if b.guard_margin is not None else margin_default
-                    # a particle moves < cfl·h per sub-step: only those within m + h of a wall can need the guard
-                    T.guard(wp, self, b, m, m + p.h)
+            self._walls_to(k, duration, moving)
+
+    def _walls_to(self, k, duration, moving):
+        """Move the walls to the end of sub-step k, then guard the particles against them."""
+        wp = self.wp
+        p = self.params
+        if any(moving):
+            for b, mv in zip(self.boundaries, moving):
+                if mv:
+                    T.interpolate_mesh(wp, b, self._fractions, k, duration)
+                    T.update_boundary_particles(wp, b, self.xb, self.vb)
+            self._boundary_volumes()
+        for b in self.boundaries:
+            if b.guard:
+                m = b.guard_margin if b.guard_margin is not None else 0.25 * p.dx
+                # a particle moves < cfl·h per sub-step: only those within m + h of a wall can need the guard
+                T.guard(wp, self, b, m, m + p.h)
 
     def _finish(self, duration, n, moving):
         from ..kernels import sph as K

@@ -1,0 +1,103 @@
+"""Divergence-free SPH (Bender & Koschier 2015): an incompressible solver on the same particles,
+walls and sub-stepping as :class:`~warpskin.sph.wcsph.WCSPHSolver`.
+
+One sub-step: densities and the factors α_i; a divergence-free projection of the velocities
+(Jacobi iterations until the mean compression rate ·dt/ρ0 is below ``divergence_tolerance``);
+viscosity and gravity; a constant-density projection (until the mean predicted compression
+(ρ* − ρ0)/ρ0 is below ``density_tolerance``); x += dt v; walls moved and guarded. Both projections
+read their convergence on the host, so this solver does not use CUDA graphs. The time step is
+limited by 0.2·dx/U instead of the speed of sound; the pressure output is ρ_i Σ κ_i over the
+constant-density iterations (Pa).
+"""
+
+from __future__ import annotations
+
+from ..errors import InputError, SimulationError
+from ..kernels import sph as K
+from . import terms as T
+from .wcsph import WCSPHSolver
+
+
+class DFSPHSolver(WCSPHSolver):
+    """DFSPH liquid. Arguments as :class:`WCSPHSolver`, plus density_tolerance (mean relative
+    density error, default 5e-4 = 0.05 %), divergence_tolerance (default 1e-3) and max_iterations
+    per projection (default 100)."""
+
+    def __init__(self, params, positions, *, density_tolerance: float = 5e-4, divergence_tolerance: float = 1e-3,
+                 max_iterations: int = 100, **kwargs):
+        if not (0 < density_tolerance < 0.1 and 0 < divergence_tolerance < 0.1):
+            raise InputError("DFSPHSolver: tolerances must be in (0, 0.1)")
+        if max_iterations < 2:
+            raise InputError("DFSPHSolver: max_iterations must be ≥ 2")
+        kwargs["use_graph"] = False
+        super().__init__(params, positions, **kwargs)
+        wp = self.wp
+        dev = self.device
+        self.density_tolerance = float(density_tolerance)
+        self.divergence_tolerance = float(divergence_tolerance)
+        self.max_iterations = int(max_iterations)
+        self.alpha = wp.zeros(self.n, dtype=float, device=dev)
+        self.drho = wp.zeros(self.n, dtype=float, device=dev)
+        self.kappa = wp.zeros(self.n, dtype=float, device=dev)
+        self.kappa_sum = wp.zeros(self.n, dtype=float, device=dev)
+        self._err = wp.zeros(1, dtype=float, device=dev)
+        #: iterations of the last sub-step's projections and the density error they reached
+        self.last_iterations = (0, 0)
+        self.last_density_error = 0.0
+
+    def _dt_limit(self, speed: float) -> float:
+        return self.params.dt_limit(speed, incompressible=True)
+
+    def _speed_limit(self) -> float:
+        return 100.0 * max(self.params.max_speed, 1e-6)
+
+    def _project(self, mode: int, tolerance: float) -> tuple[int, float]:
+        """Jacobi iterations of one projection; returns (iterations, mean relative error)."""
+        wp = self.wp
+        p = self.params
+        it = 0
+        err = 0.0
+        self.kappa_sum.zero_()
+        while it < self.max_iterations:
+            wp.launch(K.density_rate, dim=self.n,
+                      inputs=[self.fgrid.grid.id, self.x, self.v, self.mass, self.bgrid.grid.id, self.xb, self.vb,
+                              self.psi, self.nb, p.H, p.kind, self.shifts], outputs=[self.drho], device=self.device)
+            self._err.zero_()
+            wp.launch(K.dfsph_stiffness, dim=self.n,
+                      inputs=[self.rho, self.drho, self.alpha, p.rho0, self.dt, mode], outputs=[self.kappa, self._err],
+                      device=self.device)
+            err = float(self._err.numpy()[0]) / (self.n * p.rho0)
+            if it >= 1 and err <= tolerance:
+                break
+            wp.launch(K.dfsph_correct_velocity, dim=self.n,
+                      inputs=[self.fgrid.grid.id, self.x, self.rho, self.kappa, self.mass, self.bgrid.grid.id, self.xb,
+                              self.psi, self.nb, self.dt, p.H, p.kind, self.shifts], outputs=[self.v],
+                      device=self.device)
+            wp.launch(K.accumulate, dim=self.n, inputs=[self.kappa_sum, self.kappa], device=self.device)
+            it += 1
+        if err != err:
+            raise SimulationError(f"DFSPH: non-finite density error at step {self.step_count} (t = {self.time:.6g} s)")
+        return it, err
+
+    def _substeps(self, duration, n, moving):
+        wp = self.wp
+        p = self.params
+        g = wp.vec3(*self.gravity)
+        for k in range(n):
+            self.fgrid.build()
+            T.density(wp, self, p)
+            wp.launch(K.dfsph_alpha, dim=self.n,
+                      inputs=[self.fgrid.grid.id, self.x, self.rho, self.mass, self.bgrid.grid.id, self.xb, self.psi,
+                              self.nb, p.H, p.kind, self.shifts], outputs=[self.alpha], device=self.device)
+            it_div, _ = self._project(1, self.divergence_tolerance)
+            self.a.zero_()
+            T.viscous_acceleration(wp, self, p)
+            T.kick(wp, self, g, self.damping)
+            it_rho, err = self._project(0, self.density_tolerance)
+            # pressure (Pa) of the constant-density projection, p_i = ρ_i Σ_iterations κ_i, for output
+            self.p.assign(self.kappa_sum.numpy() * self.rho.numpy())
+            v_adv = T.advection_velocity(wp, self, p)
+            T.drift(wp, self, v_adv)
+            self._walls_to(k, duration, moving)
+            self.last_iterations = (it_div, it_rho)
+            self.last_density_error = err
