@@ -84,7 +84,7 @@ def test_hydrostatic_tank_pressure_and_rest(wp):
     p = FluidParams(dx=dx, viscosity=1.0, max_speed=math.sqrt(2 * g * D), gravity=(0, -g, 0))
     x = seed_box((dx / 2, dx / 2, dx / 2), (W - dx / 2, D + dx / 2, Z - dx / 2), dx)
     tank = box_mesh((0, 0, 0), (W, 1.5 * D, Z), spacing=dx)
-    wall = MeshBoundary(tank, spacing=dx)
+    wall = MeshBoundary(tank, spacing=dx, two_way=True)
     s = WCSPHSolver(p, x, boundaries=[wall])
     s.damping = 100.0  # settle the seeded lattice (gravity ramped in over 0.1 s) ...
     for f in range(30):
@@ -94,10 +94,18 @@ def test_hydrostatic_tank_pressure_and_rest(wp):
     x_free = s.positions()
     yy = np.linspace(0.25 * D, 0.75 * D, 6)
     probes = np.array([[px, y, pz] for y in yy for px in (0.035, 0.05, 0.065) for pz in (0.02, 0.03)])
-    pr = []
+    pr, wall_force = [], []
     for _ in range(5):
         s.advance(0.01)
         pr.append(s.probe_pressures(probes))
+        fv = s.wall_vertex_forces(wall)
+        assert fv.shape == tank.points.shape
+        wall_force.append(fv.sum(0))
+    # two-way coupling: the liquid at rest presses on the tank with its weight (momentum balance)
+    weight = np.array([0.0, -s.n * s.mass * g, 0.0])
+    f_wall = np.mean(wall_force, axis=0)
+    print("two-way: wall force", f_wall, "weight", weight)
+    assert np.abs(f_wall - weight).max() < 0.05 * abs(weight[1])
     pr = np.mean(pr, axis=0).reshape(len(yy), -1).mean(1)
     y = s.positions()[:, 1]
     surface = y[y > y.max() - 0.5 * dx].mean() + 0.5 * dx  # free surface half a spacing above the top layer
