@@ -268,3 +268,21 @@ def test_dfsph_tank_is_incompressible(wp):
     assert rho_err <= 1e-3
     assert perr < 0.05
     assert s.count_leaks() == 0
+
+
+def test_graph_captured_substeps_match_plain_stepping(wp):
+    """The captured sub-step sequence (used on CUDA; Warp ≥ 1.16 can also capture on the CPU with
+    static walls) gives bit-identical particles to plain launches."""
+    dx = 0.01
+    p = FluidParams(dx=dx, viscosity=1e-3, max_speed=1.0, xsph=0.1)
+    x = seed_box((dx / 2,) * 3, (0.06 - dx / 2, 0.05, 0.04 - dx / 2), dx)
+    box = box_mesh((0, 0, 0), (0.06, 0.08, 0.04), spacing=dx)
+    out = []
+    for use_graph in (False, True):
+        s = WCSPHSolver(p, x, boundaries=[MeshBoundary(box, spacing=dx)], use_graph=use_graph)
+        for _ in range(3):
+            s.advance(0.005)
+        assert s.use_graph == use_graph and s.graph_error is None
+        assert (len(s._graphs) > 0) == use_graph
+        out.append(s.positions())
+    np.testing.assert_array_equal(out[0], out[1])

@@ -110,6 +110,8 @@ class WCSPHSolver:
         self._bad = wp.zeros(1, dtype=wp.int32, device=dev)
         self._graphs = {}
         self._fractions_by_n = {}
+        #: why graph capture was given up (None while it works or is not used)
+        self.graph_error = None
         self.use_graph = self.device.is_cuda if use_graph is None else bool(use_graph)
         self.time = 0.0
         self.step_count = 0
@@ -202,14 +204,25 @@ class WCSPHSolver:
                     f"{self.params.c0:.3g} m/s, fastest particle/wall {u:.3g} m/s, h = {self.params.h:.3g} m)")
         moving = tuple(b._target is not None for b in self.boundaries)
         self._prepare(duration, n, moving)
-        if self.use_graph:
+        # on the CPU a graph records kernels but not mesh refits: moving walls step without one there
+        if self.use_graph and not (self.device.is_cpu and any(moving)):
             key = (n, duration, moving, self.gravity, self.damping)
             graph = self._graphs.get(key)
             if graph is None:
-                with self.wp.ScopedCapture(device=self.device) as cap:
-                    self._substeps(duration, n, moving)
-                graph = self._graphs[key] = cap.graph
-            self.wp.capture_launch(graph)
+                # capturing also runs nothing: the graph is launched below
+                try:
+                    with self.wp.ScopedCapture(device=self.device) as cap:
+                        self._substeps(duration, n, moving)
+                except Exception as exc:  # a Warp build without capturable mesh refit / hash-grid build
+                    self.use_graph = False
+                    self.graph_error = f"{type(exc).__name__}: {exc}"
+                    cap = None
+                if cap is not None:
+                    graph = self._graphs[key] = cap.graph
+            if graph is not None:
+                self.wp.capture_launch(graph)
+            else:
+                self._substeps(duration, n, moving)
         else:
             self._substeps(duration, n, moving)
         self._finish(duration, n, moving)
