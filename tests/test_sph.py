@@ -155,6 +155,10 @@ def test_bad_input_errors(wp):
     with pytest.raises(InputError, match="above the CFL limit"):
         s.step(2.0 * limit)
     s.step(0.9 * limit)  # below the limit it runs
+    wall = s.boundaries[0]
+    wall.set_target(box.points + [0.0, 0.0, 1e-3])  # the wall moving at 1 mm per sub-step ...
+    with pytest.raises(InputError, match="CFL limit.*fastest particle/wall"):  # ... enters the CFL limit
+        s.advance(0.9 * limit, substeps=1)
     with pytest.raises(InputError, match="viscosity"):
         FluidParams(dx=dx, viscosity=-1.0)
     with pytest.raises(InputError, match="kernel"):

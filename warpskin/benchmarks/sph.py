@@ -53,11 +53,11 @@ def _neighbours(wp, device, n, repeat, sync):
     x = _lattice(n, dx, rng).astype(np.float32)
     pts = wp.array(x, dtype=wp.vec3, device=device)
     grid = NeighborGrid(pts, H, device=device)
-    out = {}
+    out = {"c": wp.zeros(len(x), dtype=wp.int32, device=device)}
 
     def run():
         grid.build()
-        out["c"] = grid.counts(pts)
+        grid.counts(pts, out=out["c"])
 
     t_warp = best_time(run, repeat=repeat, sync=sync)
     counts = out["c"].numpy()
@@ -131,7 +131,8 @@ def _step(wp, device, n, repeat, substeps, sync):
         pr = cKDTree(x).query_pairs(p.H * (1 - 1e-7), output_type="ndarray")
         return pr[:, 0], pr[:, 1]
 
-    t_ref = best_time(lambda: _numpy_step(xr, vr, p.mass, p, pairs_fn), repeat=1)
+    # the NumPy reference needs ~1 kB per particle: skipped above 3·10⁵ particles
+    t_ref = best_time(lambda: _numpy_step(xr, vr, p.mass, p, pairs_fn), repeat=1) if s.n <= 300_000 else float("nan")
     return {"case": "step", "n": s.n, "boundary": s.nb, "substeps_per_call": k, "warp_ms": t_warp * 1e3,
             "numpy_ms": t_ref * 1e3, "speedup": t_ref / t_warp, "Mparticle_steps_per_s": s.n / t_warp / 1e6,
             "graph": s.use_graph}
@@ -165,6 +166,11 @@ def _bolus(wp, device, sim_time, sync):
 def main(args) -> int:
     from ..device import init_warp, resolve_device
 
+    if args.json:
+        import warp
+
+        if hasattr(warp, "LOG_WARNING"):  # keep stdout pure JSON: no init banner, no module-load lines
+            warp.config.log_level = warp.LOG_WARNING
     wp = init_warp()
     device = resolve_device(args.device)
     cuda = device.is_cuda
@@ -184,9 +190,11 @@ def main(args) -> int:
             rows.append(_step(wp, device, n, repeat, substeps, sync))
     if "bolus" in cases:
         rows.append(_bolus(wp, device, args.bolus_time or (0.05 if cuda else 0.005), sync))
-    keys = []
-    for r in rows:
-        keys += [k for k in r if k not in keys]
-    rows = [{k: r.get(k, "") for k in keys} for r in rows]
+    rows = [{k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in r.items()} for r in rows]
+    if not args.json:  # one table: every row gets every column
+        keys = []
+        for r in rows:
+            keys += [k for k in r if k not in keys]
+        rows = [{k: ("" if r.get(k) is None else r[k]) for k in keys} for r in rows]
     print_results("sph", rows, machine_info(device), as_json=args.json)
     return 0

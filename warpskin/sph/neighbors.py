@@ -51,12 +51,13 @@ class NeighborGrid:
     def build(self):
         self.grid.build(self.points, self.radius)
 
-    def counts(self, queries):
-        """Neighbour count per query (wp.array of int32)."""
+    def counts(self, queries, out=None):
+        """Neighbour count per query (wp.array of int32; written into ``out`` if given)."""
         wp = self.wp
         from ..kernels import sph as K
 
-        out = wp.zeros(len(queries), dtype=wp.int32, device=self.device)
+        if out is None:
+            out = wp.zeros(len(queries), dtype=wp.int32, device=self.device)
         wp.launch(
             K.count_neighbors, dim=len(queries),
             inputs=[self.grid.id, self.points, queries, self.radius, self.shifts], outputs=[out], device=self.device,
