@@ -1,0 +1,164 @@
+"""Formant estimation: peak picking on a transfer function, and LPC on audio.
+
+Peak picking (``response_formants``) has no harmonic bias and is what the tests use with tight
+tolerances. LPC (``lpc_formants``, ``formant_tracks``) works on any sound: resample to ~11 kHz,
+pre-emphasise, Hamming frames, autocorrelation + Levinson–Durbin, roots of the predictor.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import InputError
+from .tube import TubeParams, transfer_function
+
+
+@dataclass
+class Formant:
+    """A resonance: centre frequency (Hz), −3 dB bandwidth (Hz, NaN if not resolved) and peak level (dB)."""
+
+    frequency: float
+    bandwidth: float
+    level_db: float = float("nan")
+
+
+def response_formants(freqs, response, *, fmin: float = 90.0, max_count: int = 8) -> list[Formant]:
+    """Peaks of |response| on a uniform frequency grid ``freqs`` (F,) Hz, lowest first.
+
+    Each local maximum of the magnitude in dB is refined by a parabola through it and its two
+    neighbours; the bandwidth is the width at −3 dB (linear interpolation between grid points).
+    """
+    f = np.asarray(freqs, dtype=np.float64)
+    with np.errstate(divide="ignore"):
+        mag = 20.0 * np.log10(np.abs(np.asarray(response)))
+    mag = np.where(np.isfinite(mag), mag, 400.0)
+    df = f[1] - f[0]
+    out = []
+    idx = np.nonzero((mag[1:-1] > mag[:-2]) & (mag[1:-1] >= mag[2:]))[0] + 1
+    for i in idx:
+        if f[i] < fmin:
+            continue
+        y0, y1, y2 = mag[i - 1], mag[i], mag[i + 1]
+        den = y0 - 2 * y1 + y2
+        off = 0.5 * (y0 - y2) / den if den < 0 else 0.0
+        peak = y1 - 0.25 * (y0 - y2) * off
+        fc = f[i] + off * df
+        level = peak - 3.0
+        lo = i
+        while lo > 0 and mag[lo] > level:
+            lo -= 1
+        hi = i
+        while hi < len(f) - 1 and mag[hi] > level:
+            hi += 1
+        bw = float("nan")
+        if mag[lo] <= level and mag[hi] <= level:
+            fl = f[lo] + (level - mag[lo]) / (mag[lo + 1] - mag[lo]) * df
+            fh = f[hi - 1] + (mag[hi - 1] - level) / (mag[hi - 1] - mag[hi]) * df
+            bw = fh - fl
+        out.append(Formant(float(fc), float(bw), float(peak)))
+        if len(out) >= max_count:
+            break
+    return out
+
+
+def tract_formants(
+    areas, length, params: TubeParams = TubeParams(), *, fmax: float = 5000.0, df: float = 1.0
+) -> list[Formant]:
+    """Formants (Hz) of a tract (areas (N,) m² glottis → lips, length m) from its transfer function."""
+    # a grid offset by an irrational fraction keeps lossless poles off the grid points
+    freqs = np.arange(df * (1 + 1 / np.pi), fmax, df)
+    return response_formants(freqs, transfer_function(areas, length, freqs, params))
+
+
+def lpc_coefficients(frame: np.ndarray, order: int) -> np.ndarray:
+    """Predictor polynomial a (order+1,) with a[0] = 1, by autocorrelation and Levinson–Durbin."""
+    x = np.asarray(frame, dtype=np.float64)
+    n = len(x)
+    r = np.array([np.dot(x[: n - k], x[k:]) for k in range(order + 1)])
+    if r[0] <= 0:
+        return np.r_[1.0, np.zeros(order)]
+    r[0] *= 1.0 + 1e-9  # white-noise correction
+    a = np.zeros(order + 1)
+    a[0] = 1.0
+    err = r[0]
+    for i in range(1, order + 1):
+        k = -np.dot(a[:i], r[i:0:-1]) / err
+        a[1 : i + 1] = a[1 : i + 1] + k * a[i - 1 :: -1][:i]
+        err *= 1.0 - k * k
+        if err <= 0:
+            break
+    return a
+
+
+def _resample(x: np.ndarray, fs: float, target: float):
+    from fractions import Fraction
+
+    from scipy.signal import resample_poly
+
+    if abs(fs - target) < 1e-9 * fs:
+        return x, fs
+    q = Fraction(target / fs).limit_denominator(64)
+    return resample_poly(x, q.numerator, q.denominator), fs * q.numerator / q.denominator
+
+
+def _roots_to_formants(a: np.ndarray, fs: float, fmin: float, bmax: float):
+    roots = np.roots(a)
+    roots = roots[np.imag(roots) > 0]
+    f = np.angle(roots) * fs / (2 * np.pi)
+    b = -fs / np.pi * np.log(np.abs(roots))
+    keep = (f > fmin) & (b < bmax) & (f < fs / 2 - 50)
+    order = np.argsort(f[keep])
+    return f[keep][order], b[keep][order]
+
+
+def formant_tracks(
+    signal,
+    fs: float,
+    *,
+    n_formants: int = 4,
+    frame: float = 0.025,
+    hop: float = 0.010,
+    target_fs: float = 11025.0,
+    order: int | None = None,
+    fmin: float = 90.0,
+    bmax: float = 400.0,
+):
+    """LPC formant tracks: times (T,) s at frame centres and F (T, n_formants) Hz (NaN where missing)."""
+    x = np.asarray(signal, dtype=np.float64).reshape(-1)
+    if fs <= 0:
+        raise InputError(f"sample rate must be > 0 Hz, got {fs}")
+    if x.size < int(frame * fs):
+        raise InputError(f"signal too short for LPC: {x.size} samples < one {frame * 1e3:.0f} ms frame")
+    if not np.isfinite(x).all():
+        raise InputError("signal has non-finite samples")
+    y, fs2 = _resample(x, fs, min(target_fs, fs))
+    y = np.append(y[0], y[1:] - 0.97 * y[:-1])
+    order = order or int(2 + fs2 / 1000)
+    nwin = int(round(frame * fs2))
+    step = max(1, int(round(hop * fs2)))
+    win = np.hamming(nwin)
+    starts = np.arange(0, len(y) - nwin + 1, step)
+    times = (starts + nwin / 2) / fs2
+    out = np.full((len(starts), n_formants), np.nan)
+    for j, s in enumerate(starts):
+        seg = y[s : s + nwin] * win
+        if not np.any(seg):
+            continue
+        f, _ = _roots_to_formants(lpc_coefficients(seg, order), fs2, fmin, bmax)
+        k = min(n_formants, len(f))
+        out[j, :k] = f[:k]
+    return times, out
+
+
+def lpc_formants(signal, fs: float, *, start: float | None = None, stop: float | None = None, **kw) -> np.ndarray:
+    """Median LPC formants (n_formants,) Hz of ``signal`` between ``start`` and ``stop`` s (default: all
+    but the first and last 10 %)."""
+    x = np.asarray(signal, dtype=np.float64).reshape(-1)
+    dur = len(x) / fs
+    start = 0.1 * dur if start is None else start
+    stop = 0.9 * dur if stop is None else stop
+    seg = x[int(start * fs) : int(stop * fs)]
+    _, tracks = formant_tracks(seg, fs, **kw)
+    return np.nanmedian(tracks, axis=0)
