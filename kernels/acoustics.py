@@ -19,6 +19,9 @@ them. Everything is float32, SI units (m, m², s, Pa, kg).
 
 import warp as wp
 
+# forward-only kernels (no gradients needed); -O3 for the CPU time-stepping loop
+wp.set_module_options({"enable_backward": False, "optimization_level": 3})
+
 # ----------------------------------------------------------------------------------------------
 # plane sections
 # ----------------------------------------------------------------------------------------------
@@ -134,8 +137,8 @@ G_ON = 0
 G_PS = 1
 G_AG0 = 2
 G_LG = 3
-G_M1 = 4
-G_M2 = 5
+G_INV_M1 = 4  # 1/m1
+G_INV_M2 = 5
 G_D1 = 6
 G_D2 = 7
 G_K1 = 8
@@ -145,10 +148,10 @@ G_ETAK = 11
 G_H1 = 12
 G_H2 = 13
 G_ETAH = 14
-G_Z1 = 15
-G_Z2 = 16
-G_Z1C = 17
-G_Z2C = 18
+G_R1 = 15  # damping 2ζ√(mk), open
+G_R2 = 16
+G_R1C = 17  # in contact
+G_R2C = 18
 G_RHO = 19
 G_MU = 20
 G_NSUB = 21
@@ -167,57 +170,53 @@ def _lerp(a: float, b: float, f: float):
 
 
 @wp.func
-def _area(area0: wp.array2d(dtype=float), area1: wp.array2d(dtype=float), v: int, i: int, f: float, amin: float):
-    return wp.max(_lerp(area0[v, i], area1[v, i], f), amin)
-
-
-@wp.func
 def _spring(x: float, k: float, eta: float):
     return k * (x + eta * x * x * x)
 
 
-@wp.func
-def two_mass_substep(
-    gp: wp.array2d(dtype=float), gs: wp.array2d(dtype=float), v: int, p1: float, a1: float, dt: float
-):
-    """One sub-step of the Ishizaka–Flanagan two-mass model; updates gs[v] and returns Ug (m³/s).
+vec22 = wp.types.vector(length=22, dtype=wp.float32)
+vec5 = wp.types.vector(length=5, dtype=wp.float32)
 
-    p1: acoustic pressure at the tract inlet (Pa); a1: tract inlet area (m²); dt (s).
+
+@wp.func
+def two_mass_substep(gp: vec22, gs: vec5, p1: float, a1: float, dt: float):
+    """One sub-step of the Ishizaka–Flanagan two-mass model: new state (x1, x2, v1, v2, Ug) (vec5).
+
+    gp: parameter row (G_* columns, Q applied); p1: acoustic pressure at the tract inlet (Pa);
+    a1: tract inlet area (m²); dt (s). Ug (m³/s) is implicit Euler with the kinetic and viscous
+    resistances at the old flow; the masses are symplectic Euler.
     """
-    x1 = gs[v, S_X1]
-    x2 = gs[v, S_X2]
-    v1 = gs[v, S_V1]
-    v2 = gs[v, S_V2]
-    ug = gs[v, S_UG]
-    ps = gp[v, G_PS]
-    ag0 = gp[v, G_AG0]
-    lg = gp[v, G_LG]
-    d1 = gp[v, G_D1]
-    d2 = gp[v, G_D2]
-    rho = gp[v, G_RHO]
-    mu = gp[v, G_MU]
+    x1 = gs[S_X1]
+    x2 = gs[S_X2]
+    v1 = gs[S_V1]
+    v2 = gs[S_V2]
+    ug = gs[S_UG]
+    ps = gp[G_PS]
+    ag0 = gp[G_AG0]
+    lg = gp[G_LG]
+    d1 = gp[G_D1]
+    d2 = gp[G_D2]
+    rho = gp[G_RHO]
     ag1 = ag0 + 2.0 * lg * x1
     ag2 = ag0 + 2.0 * lg * x2
     f1 = float(0.0)
     f2 = float(0.0)
     ug_new = float(0.0)
     if ag1 > 0.0 and ag2 > 0.0:
-        l1 = rho * d1 / ag1
-        l2 = rho * d2 / ag2
-        rv1 = 12.0 * mu * lg * lg * d1 / (ag1 * ag1 * ag1)
-        rv2 = 12.0 * mu * lg * lg * d2 / (ag2 * ag2 * ag2)
+        i1 = 1.0 / ag1
+        i2 = 1.0 / ag2
+        l1 = rho * d1 * i1
+        l2 = rho * d2 * i2
+        visc = 12.0 * gp[G_MU] * lg * lg
+        rv1 = visc * d1 * i1 * i1 * i1
+        rv2 = visc * d2 * i2 * i2 * i2
         r21 = ag2 / a1
-        rkin = 0.5 * rho * wp.abs(ug) * (0.37 / (ag1 * ag1) + (1.0 - 2.0 * r21 * (1.0 - r21)) / (ag2 * ag2))
+        rkin = 0.5 * rho * wp.abs(ug) * (0.37 * i1 * i1 + (1.0 - 2.0 * r21 * (1.0 - r21)) * i2 * i2)
         lt = l1 + l2
-        ug_new = (lt * ug / dt + ps - p1) / (lt / dt + rkin + rv1 + rv2)
-        dug = (ug_new - ug) / dt
-        pm1 = ps - 1.37 * 0.5 * rho * (ug_new / ag1) * (ug_new / ag1) - 0.5 * (rv1 * ug_new + l1 * dug)
-        pm2 = (
-            pm1
-            - 0.5 * (rv1 + rv2) * ug_new
-            - 0.5 * lt * dug
-            - 0.5 * rho * ug_new * ug_new * (1.0 / (ag2 * ag2) - 1.0 / (ag1 * ag1))
-        )
+        ug_new = (lt * ug + dt * (ps - p1)) / (lt + dt * (rkin + rv1 + rv2))
+        dug = (ug_new - ug) * (1.0 / dt)
+        pm1 = ps - 1.37 * 0.5 * rho * (ug_new * i1) * (ug_new * i1) - 0.5 * (rv1 * ug_new + l1 * dug)
+        pm2 = pm1 - 0.5 * (rv1 + rv2) * ug_new - 0.5 * lt * dug - 0.5 * rho * ug_new * ug_new * (i2 * i2 - i1 * i1)
         f1 = pm1 * lg * d1
         f2 = pm2 * lg * d2
     elif ag1 <= 0.0:
@@ -226,34 +225,32 @@ def two_mass_substep(
     else:
         f1 = ps * lg * d1
         f2 = ps * lg * d2
-    k1 = gp[v, G_K1]
-    k2 = gp[v, G_K2]
-    m1 = gp[v, G_M1]
-    m2 = gp[v, G_M2]
-    kc = gp[v, G_KC]
-    s1 = _spring(x1, k1, gp[v, G_ETAK])
-    s2 = _spring(x2, k2, gp[v, G_ETAK])
-    z1 = gp[v, G_Z1]
-    z2 = gp[v, G_Z2]
+    kc = gp[G_KC]
+    s1 = _spring(x1, gp[G_K1], gp[G_ETAK])
+    s2 = _spring(x2, gp[G_K2], gp[G_ETAK])
+    r1 = gp[G_R1]
+    r2 = gp[G_R2]
     xc = -ag0 / (2.0 * lg)  # displacement at which a mass closes the glottis
     if x1 < xc:
-        s1 = s1 + _spring(x1 - xc, gp[v, G_H1], gp[v, G_ETAH])
-        z1 = gp[v, G_Z1C]
+        s1 = s1 + _spring(x1 - xc, gp[G_H1], gp[G_ETAH])
+        r1 = gp[G_R1C]
     if x2 < xc:
-        s2 = s2 + _spring(x2 - xc, gp[v, G_H2], gp[v, G_ETAH])
-        z2 = gp[v, G_Z2C]
-    r1 = 2.0 * z1 * wp.sqrt(m1 * k1)
-    r2 = 2.0 * z2 * wp.sqrt(m2 * k2)
-    a1m = (f1 - r1 * v1 - s1 - kc * (x1 - x2)) / m1
-    a2m = (f2 - r2 * v2 - s2 - kc * (x2 - x1)) / m2
-    v1 = v1 + dt * a1m
-    v2 = v2 + dt * a2m
-    gs[v, S_X1] = x1 + dt * v1
-    gs[v, S_X2] = x2 + dt * v2
-    gs[v, S_V1] = v1
-    gs[v, S_V2] = v2
-    gs[v, S_UG] = ug_new
-    return ug_new
+        s2 = s2 + _spring(x2 - xc, gp[G_H2], gp[G_ETAH])
+        r2 = gp[G_R2C]
+    v1 = v1 + dt * (f1 - r1 * v1 - s1 - kc * (x1 - x2)) * gp[G_INV_M1]
+    v2 = v2 + dt * (f2 - r2 * v2 - s2 - kc * (x2 - x1)) * gp[G_INV_M2]
+    return vec5(x1 + dt * v1, x2 + dt * v2, v1, v2, ug_new)
+
+
+vec10 = wp.types.vector(length=10, dtype=wp.float32)
+
+# per-buffer coefficients of cell i (``coef`` (V*M,) vec10): each pair is (value at the buffer start,
+# change over the buffer); the face is the one to the right of the cell (the lips for the last cell)
+C_ALPHA = 0  # face: U_new = alpha·U + beta·dp
+C_BETA = 2
+C_AREA = 4  # cell: A
+C_INVA = 6  # cell: 1/A
+C_CIRC = 8  # cell: circumference 2√(πA)
 
 
 @wp.func
@@ -263,27 +260,89 @@ def loss_per_length(tp: wp.array2d(dtype=float), v: int, a: float):
 
 
 @wp.func
-def momentum_face(u: float, dp: float, a_l: float, a_r: float, h: float, tp: wp.array2d(dtype=float), v: int, dt: float):
-    """New volume velocity (m³/s) at an interior face: inertance of two half cells, implicit loss."""
+def momentum_coefficients(a_l: float, a_r: float, h: float, tp: wp.array2d(dtype=float), v: int, dt: float):
+    """(alpha, beta) of an interior face: inertance of two half cells ρh/2·(1/A_l + 1/A_r) and the viscous
+    resistance of the same half cells, stepped implicitly: U_new = alpha·U + beta·(p_l − p_r)."""
     m = 0.5 * tp[v, T_RHO] * h * (1.0 / a_l + 1.0 / a_r)
     r = 0.5 * h * (loss_per_length(tp, v, a_l) + loss_per_length(tp, v, a_r))
-    return (m * u + dt * dp) / (m + dt * r)
+    return wp.vec2(m / (m + dt * r), dt / (m + dt * r))
 
 
 @wp.func
-def wall_velocity(w: float, y: float, p: float, tp: wp.array2d(dtype=float), v: int, dt: float):
-    """New normal wall velocity (m/s) of a yielding wall (mass M, damping B, stiffness K per area)."""
-    mw = tp[v, T_WALL_M]
-    return (w + dt / mw * (p - tp[v, T_WALL_K] * y)) / (1.0 + dt * tp[v, T_WALL_B] / mw)
+def lip_coefficients(a_e: float, h: float, tp: wp.array2d(dtype=float), v: int, dt: float):
+    """(alpha, beta, g, dt·g/L_R) of the lip face: half-cell inertance and loss, then a parallel R–L
+    piston-in-baffle load L_R = 8ρ/(3π√(πA)), R_R = 128ρc/(9π²A), implicit:
+    U_new = alpha·U + beta·(p_end + g·U_L), U_L += dt·g·(U_new − U_L)/L_R (g = 0: ideal open end)."""
+    rho = tp[v, T_RHO]
+    m = 0.5 * rho * h / a_e
+    r = 0.5 * h * loss_per_length(tp, v, a_e)
+    g = float(0.0)
+    gl = float(0.0)
+    if tp[v, T_RAD_ON] > 0.0:
+        l_r = 8.0 * rho / (3.0 * wp.pi * wp.sqrt(wp.pi * a_e))
+        r_r = 128.0 * rho * tp[v, T_C] / (9.0 * wp.pi * wp.pi * a_e)
+        g = r_r / (1.0 + r_r * dt / l_r)
+        gl = dt * g / l_r
+    den = m + dt * (r + g)
+    return wp.vec4(m / den, dt / den, g, gl)
 
 
 @wp.func
-def continuity_cell(
-    p: float, u_in: float, u_out: float, a_old: float, a_new: float, wall_v: float, h: float, rc2: float, dt: float
+def buffer_coefficients(
+    area0: wp.array2d(dtype=float),
+    area1: wp.array2d(dtype=float),
+    tp: wp.array2d(dtype=float),
+    v: int,
+    h: float,
+    dt: float,
+    fa: float,
+    fb: float,
+    coef: wp.array(dtype=vec10),
 ):
-    """New pressure (Pa) of a cell: d(A p)/dt/(ρc²) = (U_in − U_out)/h − C·w − dA/dt (moving wall)."""
-    circ = 2.0 * wp.sqrt(wp.pi * a_new)
-    return (a_old * p + rc2 * dt * ((u_in - u_out) / h - circ * wall_v) - rc2 * (a_new - a_old)) / a_new
+    """Coefficients of every cell and face at fractions ``fa`` and ``fb`` of the buffer (areas
+    interpolated linearly from area0 to area1, clamped to T_MIN_AREA); the step interpolates them
+    linearly in time between. Returns the lip load's (g, Δg, dt·g/L_R, Δ) (vec4)."""
+    m_cells = area0.shape[1]
+    amin = tp[v, T_MIN_AREA]
+    for i in range(m_cells):
+        a0 = wp.max(_lerp(area0[v, i], area1[v, i], fa), amin)
+        a1 = wp.max(_lerp(area0[v, i], area1[v, i], fb), amin)
+        f0 = wp.vec4(0.0)
+        f1 = wp.vec4(0.0)
+        if i + 1 < m_cells:
+            a0r = wp.max(_lerp(area0[v, i + 1], area1[v, i + 1], fa), amin)
+            a1r = wp.max(_lerp(area0[v, i + 1], area1[v, i + 1], fb), amin)
+            b0 = momentum_coefficients(a0, a0r, h, tp, v, dt)
+            b1 = momentum_coefficients(a1, a1r, h, tp, v, dt)
+            f0 = wp.vec4(b0[0], b0[1], 0.0, 0.0)
+            f1 = wp.vec4(b1[0], b1[1], 0.0, 0.0)
+        else:
+            f0 = lip_coefficients(a0, h, tp, v, dt)
+            f1 = lip_coefficients(a1, h, tp, v, dt)
+        c0 = 2.0 * wp.sqrt(wp.pi * a0)
+        c1 = 2.0 * wp.sqrt(wp.pi * a1)
+        coef[v * m_cells + i] = vec10(
+            f0[0], f1[0] - f0[0], f0[1], f1[1] - f0[1], a0, a1 - a0, 1.0 / a0, 1.0 / a1 - 1.0 / a0, c0, c1 - c0
+        )
+        if i + 1 == m_cells:
+            return wp.vec4(f0[2], f1[2] - f0[2], f0[3], f1[3] - f0[3])
+    return wp.vec4(0.0)
+
+
+@wp.func
+def wall_velocity(w: float, y: float, p: float, wa: float, wb: float, k: float):
+    """New normal wall velocity (m/s) of a yielding wall, M ẇ + B w + K y = p, damping implicit:
+    w_new = wa·w + wb·(p − K y) with wa = 1/(1 + dt B/M), wb = wa·dt/M."""
+    return wa * w + wb * (p - k * y)
+
+
+@wp.func
+def continuity_cell(p: float, u_in: float, u_out: float, a_old: float, da: float, inv_a_new: float, circ: float,
+                    wall_v: float, k1: float, h: float, rc2: float):
+    """New pressure (Pa) of a cell, d(A p)/dt/(ρc²) = (U_in − U_out)/h − C·w − dA/dt (moving wall);
+    k1 = ρc²·dt/h, da = area change over the step (m²). Written as p + (increment)/A_new so that
+    an approximate 1/A_new only scales the increment (A_new p_new = A_old p + X)."""
+    return p + (k1 * (u_in - u_out - h * circ * wall_v) - rc2 * da - da * p) * inv_a_new
 
 
 @wp.kernel
@@ -292,91 +351,112 @@ def tube_run_buffer(
     area1: wp.array2d(dtype=float),
     length: wp.array(dtype=float),
     tp: wp.array2d(dtype=float),
-    gp: wp.array2d(dtype=float),
+    gp: wp.array(dtype=vec22),
     source: wp.array2d(dtype=float),
     n_samples: int,
     substeps: int,
+    chunk: int,
     dt: float,
-    pres: wp.array2d(dtype=float),
-    flow: wp.array2d(dtype=float),
-    wall_y: wp.array2d(dtype=float),
-    wall_v: wp.array2d(dtype=float),
+    coef: wp.array(dtype=vec10),
+    cells: wp.array(dtype=wp.vec4),
     lip: wp.array2d(dtype=float),
-    gs: wp.array2d(dtype=float),
+    gs: wp.array(dtype=vec5),
     out_ulip: wp.array2d(dtype=float),
     out_ug: wp.array2d(dtype=float),
     out_p: wp.array2d(dtype=float),
 ):
     """Advance voice ``v`` by ``n_samples`` audio samples of ``substeps`` steps of ``dt`` seconds each.
 
-    area0/area1 (V, M) m²: cell areas at the buffer's start and end (linear in time between);
-    length (V,) m; tp (V, 10) tube and gp (V, 22) glottis parameters (column constants above);
-    source (V, n) m³/s: inlet volume velocity per sample, used when gp[v, G_ON] == 0.
-    State (updated): pres (V, M) Pa at cell centres, flow (V, M+1) m³/s at faces (0 glottis, M lips),
-    wall_y/wall_v (V, M) m and m/s, lip (V, 2) = (radiation inductance flow, lip flow at the last
-    sample), gs (V, 5) glottis state. Outputs per sample: out_ulip (V, n) lip flow m³/s,
-    out_ug (V, n) glottal flow m³/s, out_p (V, n) radiated pressure Pa at the microphone distance.
+    area0/area1 (V, M) m²: cell areas at the buffer's start and end, linear in time between; the
+    coefficients they give are recomputed every ``chunk`` samples and interpolated linearly within
+    a chunk (pass chunk = n_samples for static areas); length (V,) m; tp (V, 10) tube and gp (V, 22) glottis
+    parameters (column constants above); source (V, n) m³/s: inlet volume velocity per sample, used
+    when gp[v, G_ON] == 0; coef (V·M,) vec10 scratch. State (updated): cells (V·M,) vec4 per cell
+    (pressure Pa, volume velocity m³/s of the face to its right, wall velocity m/s, wall
+    displacement m); lip (V, 2) = (radiation-inductance flow, lip flow at the last sample); gs (V, 5)
+    glottis state (its last column is the glottal flow, face 0). Outputs per sample: out_ulip (V, n)
+    lip flow m³/s, out_ug (V, n) glottal flow m³/s, out_p (V, n) radiated pressure Pa at the
+    microphone distance.
     """
     v = wp.tid()
     m_cells = area0.shape[1]
+    base = v * m_cells
     h = length[v] / float(m_cells)
     rho = tp[v, T_RHO]
     c = tp[v, T_C]
     rc2 = rho * c * c
-    amin = tp[v, T_MIN_AREA]
+    k1 = rc2 * dt / h
     wall_on = tp[v, T_WALL_ON] > 0.0
-    rad_on = tp[v, T_RAD_ON] > 0.0
-    glottis_on = gp[v, G_ON] > 0.0
-    nsub_g = int(gp[v, G_NSUB])
-    total = float(n_samples * substeps)
+    wa = 1.0 / (1.0 + dt * tp[v, T_WALL_B] / tp[v, T_WALL_M])
+    wb = wa * dt / tp[v, T_WALL_M]
+    wk = tp[v, T_WALL_K]
+    gpar = gp[v]
+    gst = gs[v]
+    glottis_on = gpar[G_ON] > 0.0
+    nsub_g = wp.max(1, int(gpar[G_NSUB] / float(substeps) + 0.5))  # G_NSUB: glottis steps per sample
+    dtg = dt / float(nsub_g)
+    u_l = lip[v, 0]
     k = int(0)
+    inv_total = float(1.0)
+    lipc = wp.vec4(0.0)
     for n in range(n_samples):
+        if n % chunk == 0:
+            # coefficients at the ends of the next chunk of samples, interpolated linearly within it
+            n_end = wp.min(n + chunk, n_samples)
+            lipc = buffer_coefficients(
+                area0, area1, tp, v, h, dt, float(n) / float(n_samples), float(n_end) / float(n_samples), coef
+            )
+            inv_total = 1.0 / float((n_end - n) * substeps)
+            k = int(0)
+        ug = source[v, n]
         for s in range(substeps):
-            fa = float(k) / total
-            fb = float(k + 1) / total
+            fa = float(k) * inv_total
+            fb = fa + inv_total
             k = k + 1
-            # source: glottal flow into face 0
-            ug = source[v, n]
+            # source: glottal flow into face 0 (the glottis sees the inlet pressure in Pa)
             if glottis_on:
-                a_in = _area(area0, area1, v, 0, fa, amin)
-                dtg = dt / float(nsub_g)
+                c0 = coef[base]
+                a_in = c0[C_AREA] + fa * c0[C_AREA + 1]
+                p_in = cells[base][0]
                 for j in range(nsub_g):
-                    ug = two_mass_substep(gp, gs, v, pres[v, 0], a_in, dtg)
-            flow[v, 0] = ug
-            # momentum at interior faces
-            a_l = _area(area0, area1, v, 0, fa, amin)
-            for i in range(1, m_cells):
-                a_r = _area(area0, area1, v, i, fa, amin)
-                flow[v, i] = momentum_face(flow[v, i], pres[v, i - 1] - pres[v, i], a_l, a_r, h, tp, v, dt)
-                a_l = a_r
-            # lip face: half-cell inertance, then a parallel R-L piston-in-baffle load
-            a_e = a_l
-            m_e = 0.5 * rho * h / a_e
-            r_e = 0.5 * h * loss_per_length(tp, v, a_e)
-            u_old = flow[v, m_cells]
-            p_end = pres[v, m_cells - 1]
-            if rad_on:
-                l_r = 8.0 * rho / (3.0 * wp.pi * wp.sqrt(wp.pi * a_e))
-                r_r = 128.0 * rho * c / (9.0 * wp.pi * wp.pi * a_e)
-                g = r_r / (1.0 + r_r * dt / l_r)
-                u_l = lip[v, 0]
-                u_new = (m_e * u_old + dt * (p_end + g * u_l)) / (m_e + dt * (r_e + g))
-                lip[v, 0] = u_l + dt * g * (u_new - u_l) / l_r
-                flow[v, m_cells] = u_new
-            else:
-                flow[v, m_cells] = (m_e * u_old + dt * p_end) / (m_e + dt * r_e)
-            # walls and continuity
+                    gst = two_mass_substep(gpar, gst, p_in, a_in, dtg)
+                ug = gst[S_UG]
+            # one sweep over the cells: the face to the right of cell i (momentum from the old
+            # pressures; the last face is the lips with the radiation load), then cell i's wall and
+            # continuity (old pressure, new flows)
+            u_in = ug
+            st = cells[base]
             for i in range(m_cells):
+                cf = coef[base + i]
+                alpha = cf[C_ALPHA] + fa * cf[C_ALPHA + 1]
+                beta = cf[C_BETA] + fa * cf[C_BETA + 1]
+                p = st[0]
+                nxt = st
+                u_out = float(0.0)
+                if i + 1 < m_cells:
+                    nxt = cells[base + i + 1]
+                    u_out = alpha * st[1] + beta * (p - nxt[0])
+                else:
+                    g = lipc[0] + fa * lipc[1]
+                    u_out = alpha * st[1] + beta * (p + g * u_l)
+                    u_l = u_l + (lipc[2] + fa * lipc[3]) * (u_out - u_l)
                 w = float(0.0)
+                y = st[3]
                 if wall_on:
-                    w = wall_velocity(wall_v[v, i], wall_y[v, i], pres[v, i], tp, v, dt)
-                    wall_v[v, i] = w
-                    wall_y[v, i] = wall_y[v, i] + dt * w
-                a_old = _area(area0, area1, v, i, fa, amin)
-                a_new = _area(area0, area1, v, i, fb, amin)
-                pres[v, i] = continuity_cell(pres[v, i], flow[v, i], flow[v, i + 1], a_old, a_new, w, h, rc2, dt)
-        u_lip = flow[v, m_cells]
+                    w = wall_velocity(st[2], y, p, wa, wb, wk)
+                    y = y + dt * w
+                a_old = cf[C_AREA] + fa * cf[C_AREA + 1]
+                da = cf[C_AREA + 1] * inv_total
+                inv_a = cf[C_INVA] + fb * cf[C_INVA + 1]
+                circ = cf[C_CIRC] + fb * cf[C_CIRC + 1]
+                p_new = continuity_cell(p, u_in, u_out, a_old, da, inv_a, circ, w, k1, h, rc2)
+                cells[base + i] = wp.vec4(p_new, u_out, w, y)
+                u_in = u_out
+                st = nxt
+        u_lip = cells[base + m_cells - 1][1]
         out_ulip[v, n] = u_lip
-        out_ug[v, n] = flow[v, 0]
+        out_ug[v, n] = ug
         out_p[v, n] = tp[v, T_MIC] * (u_lip - lip[v, 1]) / (dt * float(substeps))
         lip[v, 1] = u_lip
+    lip[v, 0] = u_l
+    gs[v] = gst

@@ -24,19 +24,24 @@ class Formant:
     level_db: float = float("nan")
 
 
-def response_formants(freqs, response, *, fmin: float = 90.0, max_count: int = 8) -> list[Formant]:
+def response_formants(
+    freqs, response, *, fmin: float = 90.0, max_count: int = 8, prominence_db: float = 1.0
+) -> list[Formant]:
     """Peaks of |response| on a uniform frequency grid ``freqs`` (F,) Hz, lowest first.
 
-    Each local maximum of the magnitude in dB is refined by a parabola through it and its two
-    neighbours; the bandwidth is the width at −3 dB (linear interpolation between grid points).
+    Each local maximum of the magnitude in dB that stands at least ``prominence_db`` above the
+    valleys beside it is refined by a parabola through it and its two neighbours; the bandwidth is
+    the width at −3 dB (linear interpolation between grid points).
     """
+    from scipy.signal import find_peaks
+
     f = np.asarray(freqs, dtype=np.float64)
     with np.errstate(divide="ignore"):
         mag = 20.0 * np.log10(np.abs(np.asarray(response)))
     mag = np.where(np.isfinite(mag), mag, 400.0)
     df = f[1] - f[0]
     out = []
-    idx = np.nonzero((mag[1:-1] > mag[:-2]) & (mag[1:-1] >= mag[2:]))[0] + 1
+    idx, _ = find_peaks(mag, prominence=prominence_db)
     for i in idx:
         if f[i] < fmin:
             continue

@@ -1,0 +1,89 @@
+"""Ishizaka–Flanagan (1972) two-mass glottis parameters, in SI units.
+
+Standard values after Ishizaka & Flanagan / Sondhi & Schroeter (1987, Table I), converted from cgs:
+masses kg, thicknesses and length m, stiffnesses N/m, nonlinearity coefficients m⁻², areas m²,
+pressure Pa. The pitch factor Q scales m_i/Q, d_i/Q, k_i·Q, h_i·Q and k_c·Q² (so F0 ∝ Q roughly).
+The model itself is :func:`kernels.acoustics.two_mass_substep` (run inside the tube kernel, with the
+tract's inlet pressure in Pa fed back each step).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import InputError
+
+N_GLOTTIS_COLUMNS = 22
+
+
+@dataclass(frozen=True)
+class TwoMassParams:
+    """Two-mass model constants (SI). ``substeps``: glottis steps per tube step."""
+
+    subglottal_pressure: float = 800.0  # Pa (8 cm H2O ≈ 784 Pa)
+    q: float = 1.0
+    rest_area: float = 5e-6  # Ag0 = 0.05 cm²
+    length: float = 0.014  # lg = 1.4 cm
+    m1: float = 0.125e-3
+    m2: float = 0.025e-3
+    d1: float = 0.25e-2
+    d2: float = 0.05e-2
+    k1: float = 80.0
+    k2: float = 8.0
+    kc: float = 25.0
+    eta_k: float = 1e6  # 100 cm^-2
+    contact_factor: float = 3.0  # h_i = 3 k_i
+    eta_h: float = 5e6  # 500 cm^-2
+    zeta1: float = 0.1
+    zeta2: float = 0.6
+    zeta1_contact: float = 1.1
+    zeta2_contact: float = 1.9
+    rho: float = 1.14
+    mu: float = 1.86e-5
+    substeps: int = 4
+
+    def __post_init__(self):
+        for name in ("q", "length", "m1", "m2", "d1", "d2", "k1", "k2", "rho", "mu"):
+            if not getattr(self, name) > 0:
+                raise InputError(f"TwoMassParams.{name} must be > 0, got {getattr(self, name)}")
+        if not np.isfinite(self.subglottal_pressure):
+            raise InputError("TwoMassParams.subglottal_pressure must be finite")
+        if int(self.substeps) < 1:
+            raise InputError(f"TwoMassParams.substeps must be >= 1, got {self.substeps}")
+
+    def row(self, enabled: bool = True) -> np.ndarray:
+        """The kernel's parameter row (22,) float32 with Q applied (column order of kernels.acoustics G_*):
+        inverse masses and damping coefficients r = 2ζ√(mk) are precomputed."""
+        q = self.q
+        k1, k2 = self.k1 * q, self.k2 * q
+        m1, m2 = self.m1 / q, self.m2 / q
+        r1, r2 = 2.0 * np.sqrt(m1 * k1), 2.0 * np.sqrt(m2 * k2)
+        return np.array(
+            [
+                1.0 if enabled else 0.0,
+                self.subglottal_pressure,
+                self.rest_area,
+                self.length,
+                1.0 / m1,
+                1.0 / m2,
+                self.d1 / q,
+                self.d2 / q,
+                k1,
+                k2,
+                self.kc * q * q,
+                self.eta_k,
+                self.contact_factor * k1,
+                self.contact_factor * k2,
+                self.eta_h,
+                self.zeta1 * r1,
+                self.zeta2 * r2,
+                self.zeta1_contact * r1,
+                self.zeta2_contact * r2,
+                self.rho,
+                self.mu,
+                float(self.substeps),
+            ],
+            dtype=np.float32,
+        )

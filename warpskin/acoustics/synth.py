@@ -1,0 +1,344 @@
+"""Time-domain vocal tract: Webster's equation on a staggered grid, driven by a two-mass glottis.
+
+:class:`TubeSynth` holds the state of V voices (usually 1) of M cells each and advances them one
+audio buffer per call of :meth:`TubeSynth.run` (a single Warp launch of
+:func:`kernels.acoustics.tube_run_buffer`). Areas may change every buffer and are interpolated
+linearly in time across it; the continuity equation carries the moving-wall term −∂A/∂t.
+
+Grid: cell i (0 … M−1, glottis first) has area A_i and pressure p_i (Pa) at its centre; faces
+0 … M carry the volume velocity U (m³/s), face 0 is the glottis, face M the lips. A face's inertance
+is that of the two half cells beside it, ρh/2·(1/A_l + 1/A_r), so the grid is the piecewise-constant
+tube of :func:`.tube.transfer_function` (same losses at ``loss_frequency``, same walls, same lip
+load). Each audio sample takes ``substeps`` steps with c·dt ≤ cfl·h (symplectic Euler; losses, wall
+damping and the radiation load implicit).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import InputError, SimulationError
+from .glottis import TwoMassParams
+from .tube import TubeParams, check_tract
+
+N_TUBE_COLUMNS = 10
+#: |cell pressure| (Pa) above which a run is declared unstable (10 atmospheres)
+MAX_PRESSURE = 1e6
+
+
+def tube_row(params: TubeParams) -> np.ndarray:
+    """The kernel's tube parameter row (10,) float32 (column order of kernels.acoustics T_*)."""
+    return np.array(
+        [
+            params.rho,
+            params.c,
+            params.loss_coefficient(2 * np.pi * params.loss_frequency) if params.losses != "none" else 0.0,
+            params.wall_mass,
+            params.wall_damping,
+            params.wall_stiffness,
+            1.0 if params.walls else 0.0,
+            1.0 if params.radiation else 0.0,
+            params.rho / (2 * np.pi * params.mic_distance),
+            params.min_area,
+        ],
+        dtype=np.float32,
+    )
+
+
+def resample_areas(areas, n_cells: int) -> np.ndarray:
+    """Areas of N equal sections averaged onto ``n_cells`` equal cells (volume-preserving), (..., n_cells)."""
+    a = np.asarray(areas, dtype=np.float64)
+    n = a.shape[-1]
+    if n == n_cells:
+        return a.copy()
+    edges = np.linspace(0.0, n, n_cells + 1)  # cell edges in section units
+    cum = np.concatenate([np.zeros(a.shape[:-1] + (1,)), np.cumsum(a, axis=-1)], axis=-1)
+    k = np.clip(np.floor(edges).astype(int), 0, n - 1)
+    vol = cum[..., k] + (edges - k) * a[..., k]  # ∫ area up to each edge
+    return np.diff(vol, axis=-1) / (n / n_cells)
+
+
+def substeps_for(length: float, n_cells: int, fs: float, c: float, cfl: float) -> int:
+    """Sub-steps per audio sample so that c·dt ≤ cfl·h."""
+    return max(1, math.ceil(c * n_cells / (fs * length * cfl)))
+
+
+@dataclass
+class BufferOutput:
+    """One buffer of V voices: lip flow, glottal flow (m³/s) and radiated pressure (Pa), each (V, n)."""
+
+    lip_flow: np.ndarray
+    glottal_flow: np.ndarray
+    pressure: np.ndarray
+
+
+class TubeSynth:
+    """V voices of an M-cell tube of length ``length`` m at ``fs`` Hz.
+
+    glottis: :class:`TwoMassParams` (or None for a prescribed inlet flow, see :meth:`run`);
+    ``cfl`` ≤ 1 sets the sub-steps; ``device`` a Warp device ('cpu', 'cuda:0').
+    """
+
+    def __init__(
+        self,
+        n_cells: int = 40,
+        length: float = 0.175,
+        *,
+        fs: float = 44100.0,
+        params: TubeParams = TubeParams(),
+        glottis: TwoMassParams | None = TwoMassParams(),
+        voices: int = 1,
+        cfl: float = 0.95,
+        areas=None,
+        device=None,
+    ):
+        from ..device import init_warp, resolve_device
+
+        if int(n_cells) < 2:
+            raise InputError(f"n_cells must be >= 2, got {n_cells}")
+        if not (0 < cfl <= 1.0):
+            raise InputError(f"cfl must be in (0, 1], got {cfl}")
+        if not fs > 0:
+            raise InputError(f"fs must be > 0 Hz, got {fs}")
+        if not length > 0:
+            raise InputError(f"tract length must be > 0 m, got {length}")
+        self.wp = wp = init_warp()
+        from warpskin.kernels.acoustics import vec5, vec10, vec22
+        self.device = resolve_device(device)
+        self.n_cells = int(n_cells)
+        self.voices = int(voices)
+        self.length = float(length)
+        self.fs = float(fs)
+        self.params = params
+        self.glottis = glottis
+        self.substeps = substeps_for(self.length, self.n_cells, self.fs, params.c, cfl)
+        self.chunk = 16  # samples between exact coefficient updates while the areas move
+        self.dt = 1.0 / (self.fs * self.substeps)
+        d = self.device
+        v, m = self.voices, self.n_cells
+        self._length = wp.array(np.full(v, self.length, np.float32), dtype=float, device=d)
+        self._tp = wp.array(np.tile(tube_row(params), (v, 1)), dtype=float, device=d)
+        grow = glottis.row(True) if glottis is not None else TwoMassParams().row(False)
+        self._gp = wp.array(np.tile(grow, (v, 1)), dtype=vec22, device=d)
+        self._a0 = wp.zeros((v, m), dtype=float, device=d)
+        self._a1 = wp.zeros((v, m), dtype=float, device=d)
+        self._cells = wp.zeros(v * m, dtype=wp.vec4, device=d)  # (p, U right face, wall v, wall y)
+        self._lip = wp.zeros((v, 2), dtype=float, device=d)
+        self._gs = wp.zeros(v, dtype=vec5, device=d)  # (x1, x2, v1, v2, Ug)
+        self._coef = wp.zeros(v * m, dtype=vec10, device=d)
+        self._n_alloc = 0
+        self.samples_done = 0
+        self._areas = None
+        self.set_areas(np.full(m, 3e-4) if areas is None else areas)
+        self._areas_prev = self._areas.copy()
+
+    # ------------------------------------------------------------------ state
+    def _check_areas(self, areas) -> np.ndarray:
+        a = np.asarray(areas, dtype=np.float64)
+        if a.ndim == 1:
+            a = np.tile(a, (self.voices, 1))
+        if a.ndim != 2 or a.shape[0] != self.voices:
+            raise InputError(f"areas: expected ({self.voices}, N) or (N,), got shape {a.shape}")
+        for row in a:
+            check_tract(row, self.length)
+        return resample_areas(a, self.n_cells)
+
+    def set_areas(self, areas):
+        """Areas (N,) or (V, N) m² glottis → lips that the tract reaches at the end of the next buffer."""
+        self._areas = self._check_areas(areas)
+
+    def reset(self):
+        """Silence: zero pressures, flows, walls and the glottis (masses at rest)."""
+        for arr in (self._cells, self._lip, self._gs):
+            arr.zero_()
+        self.samples_done = 0
+
+    def _buffers(self, n: int):
+        if n != self._n_alloc:
+            wp, d, v = self.wp, self.device, self.voices
+            self._src = wp.zeros((v, n), dtype=float, device=d)
+            self._out = [wp.zeros((v, n), dtype=float, device=d) for _ in range(3)]
+            self._n_alloc = n
+
+    def launch(self, n_samples: int, source=None):
+        """Launch one buffer (no host synchronisation): areas go from the previous target to the current.
+
+        ``source`` (n,) or (V, n) m³/s: inlet flow per sample when there is no glottis.
+        """
+        from warpskin.kernels import acoustics as K
+
+        wp = self.wp
+        n = int(n_samples)
+        if n < 1:
+            raise InputError(f"n_samples must be >= 1, got {n_samples}")
+        self._buffers(n)
+        if source is not None:
+            s = np.broadcast_to(np.asarray(source, dtype=np.float32), (self.voices, n))
+            self._src.assign(np.ascontiguousarray(s))
+        self._a0.assign(self._areas_prev.astype(np.float32))
+        self._a1.assign(self._areas.astype(np.float32))
+        # moving areas: exact coefficients every `chunk` samples (0.36 ms at 44.1 kHz)
+        chunk = n if np.array_equal(self._areas_prev, self._areas) else self.chunk
+        wp.launch(
+            K.tube_run_buffer,
+            dim=self.voices,
+            inputs=[self._a0, self._a1, self._length, self._tp, self._gp, self._src, n, self.substeps, chunk, self.dt, self._coef],
+            outputs=[self._cells, self._lip, self._gs, *self._out],
+            device=self.device,
+        )
+        self._areas_prev = self._areas.copy()
+        self.samples_done += n
+
+    def run(self, n_samples: int, areas=None, source=None) -> BufferOutput:
+        """Advance ``n_samples`` samples, moving the areas linearly to ``areas`` (if given) over the buffer."""
+        if areas is not None:
+            self.set_areas(areas)
+        first = self.samples_done
+        self.launch(n_samples, source)
+        ulip, ug, p = (o.numpy().copy() for o in self._out)
+        pres = self.pressures
+        bad_cells = ~(np.abs(pres) < MAX_PRESSURE)  # also catches NaN
+        if bad_cells.any() or not (np.isfinite(p).all() and np.isfinite(ug).all()):
+            voice, cell = (int(i) for i in np.argwhere(bad_cells)[0]) if bad_cells.any() else (0, -1)
+            raise SimulationError(
+                f"tube went unstable in the buffer of samples {first}..{first + int(n_samples) - 1}"
+                f" (t = {first / self.fs:.4f} s): voice {voice}, cell {cell} pressure"
+                f" {pres[voice, cell] if cell >= 0 else float('nan'):.3g} Pa"
+            )
+        return BufferOutput(ulip, ug, p)
+
+    @property
+    def pressures(self) -> np.ndarray:
+        """Cell pressures (V, M) Pa."""
+        return self._cells.numpy()[:, 0].reshape(self.voices, self.n_cells).copy()
+
+
+def estimate_f0(x, fs: float, *, fmin: float = 50.0, fmax: float = 500.0) -> float:
+    """Fundamental frequency (Hz) of a periodic signal by the autocorrelation peak (parabolic refinement)."""
+    y = np.asarray(x, dtype=np.float64)
+    y = y - y.mean()
+    if not np.any(y):
+        return float("nan")
+    n = len(y)
+    spec = np.fft.rfft(y, 2 * n)
+    ac = np.fft.irfft(np.abs(spec) ** 2)[:n]
+    lo, hi = int(fs / fmax), min(int(fs / fmin), n - 2)
+    if hi <= lo + 1:
+        return float("nan")
+    k = lo + int(np.argmax(ac[lo:hi]))
+    y0, y1, y2 = ac[k - 1], ac[k], ac[k + 1]
+    den = y0 - 2 * y1 + y2
+    off = 0.5 * (y0 - y2) / den if den < 0 else 0.0
+    if ac[k] < 0.3 * ac[0]:
+        return float("nan")  # not periodic
+    return fs / (k + off)
+
+
+@dataclass
+class Sound:
+    """Synthesized audio: ``pressure`` (n,) Pa at the microphone, ``lip_flow`` and ``glottal_flow`` (n,)
+    m³/s, sample rate ``fs`` Hz, and the Q used."""
+
+    pressure: np.ndarray
+    lip_flow: np.ndarray
+    glottal_flow: np.ndarray
+    fs: float
+    q: float
+
+
+def synthesize(
+    times,
+    frames,
+    length: float,
+    *,
+    duration: float | None = None,
+    fs: float = 44100.0,
+    n_cells: int = 40,
+    buffer: int = 256,
+    params: TubeParams = TubeParams(),
+    glottis: TwoMassParams = TwoMassParams(),
+    f0: float | None = None,
+    onset: float = 0.02,
+    device=None,
+) -> Sound:
+    """Synthesize a vowel or a transition: area ``frames`` (T, N) m² (glottis → lips) at ``times`` (T,) s,
+    interpolated linearly in time (held after the last frame). ``f0`` Hz picks the glottis Q by
+    calibration (:func:`q_for_f0`); otherwise ``glottis.q`` is used. The subglottal pressure rises
+    over ``onset`` s (a raised-cosine ramp) to avoid a click.
+    """
+    times = np.asarray(times, dtype=np.float64).reshape(-1)
+    frames = np.asarray(frames, dtype=np.float64)
+    if frames.ndim == 1:
+        frames = frames[None]
+    if frames.ndim != 2 or len(times) != len(frames):
+        raise InputError(f"area frames: {len(times)} times but frames of shape {frames.shape}")
+    if len(times) > 1 and np.any(np.diff(times) <= 0):
+        raise InputError("area frames: times must increase")
+    duration = float(times[-1] if duration is None else duration)
+    if not duration > 0:
+        raise InputError(f"duration must be > 0 s, got {duration} (give it, or frames spanning a time)")
+    for i, fr in enumerate(frames):
+        check_tract(fr, length, name=f"area frame {i}")
+    from dataclasses import replace
+
+    if f0 is not None:
+        q = q_for_f0(f0, frames[0], length, fs=fs, n_cells=n_cells, params=params, glottis=glottis, device=device)
+        glottis = replace(glottis, q=q)
+    ps = glottis.subglottal_pressure
+    syn = TubeSynth(n_cells, length, fs=fs, params=params, glottis=glottis, areas=frames[0], device=device)
+    n_total = int(round(duration * fs))
+    out_p, out_u, out_g = [], [], []
+    done = 0
+    while done < n_total:
+        n = min(buffer, n_total - done)
+        t_end = (done + n) / fs
+        target = np.array([np.interp(t_end, times, frames[:, j]) for j in range(frames.shape[1])])
+        ramp = 0.5 - 0.5 * math.cos(math.pi * min(1.0, t_end / onset)) if onset > 0 else 1.0
+        if ramp < 1.0 or done == 0:
+            syn._gp.assign(np.tile(replace(glottis, subglottal_pressure=ps * ramp).row(True), (1, 1)))
+        b = syn.run(n, target)
+        out_p.append(b.pressure[0])
+        out_u.append(b.lip_flow[0])
+        out_g.append(b.glottal_flow[0])
+        done += n
+    return Sound(np.concatenate(out_p), np.concatenate(out_u), np.concatenate(out_g), fs, glottis.q)
+
+
+def glottal_f0(areas, length, *, q: float = 1.0, seconds: float = 0.25, fs: float = 44100.0, **kw) -> float:
+    """F0 (Hz) of the two-mass model at pitch factor ``q`` into a static tract (last half of ``seconds``)."""
+    from dataclasses import replace
+
+    glottis = kw.pop("glottis", TwoMassParams())
+    syn = TubeSynth(kw.pop("n_cells", 40), length, fs=fs, glottis=replace(glottis, q=q), areas=areas, **kw)
+    n = int(seconds * fs)
+    ug = syn.run(n).glottal_flow[0]
+    return estimate_f0(ug[n // 2 :], fs)
+
+
+def q_for_f0(f0: float, areas, length, *, tol: float = 0.005, **kw) -> float:
+    """Pitch factor Q giving fundamental ``f0`` Hz into a static tract: a proportional first guess from
+    Q = 1 (F0 ≈ ∝ Q), then secant steps until F0 is within ``tol`` (relative)."""
+    if not (40.0 <= f0 <= 600.0):
+        raise InputError(f"f0 must be between 40 and 600 Hz, got {f0}")
+
+    def f(q):
+        got = glottal_f0(areas, length, q=q, **kw)
+        if not np.isfinite(got):
+            raise SimulationError(f"the two-mass glottis does not oscillate at Q = {q:.3f}; cannot reach F0 = {f0} Hz")
+        return got
+
+    q0, f_0 = 1.0, f(1.0)
+    if abs(f_0 - f0) <= tol * f0:
+        return q0
+    q1 = q0 * f0 / f_0
+    f_1 = f(q1)
+    for _ in range(6):
+        if abs(f_1 - f0) <= tol * f0 or f_1 == f_0:
+            break
+        q0, f_0, q1 = q1, f_1, q1 + (f0 - f_1) * (q1 - q0) / (f_1 - f_0)
+        q1 = float(np.clip(q1, 0.2 * q0, 5.0 * q0))
+        f_1 = f(q1)
+    return q1
