@@ -257,7 +257,7 @@ def synthesize(
     duration: float | None = None,
     fs: float = 44100.0,
     n_cells: int = 40,
-    buffer: int = 256,
+    buffer: int = 512,
     params: TubeParams = TubeParams(),
     glottis: TwoMassParams = TwoMassParams(),
     f0: float | None = None,
@@ -295,7 +295,7 @@ def synthesize(
     while done < n_total:
         n = min(buffer, n_total - done)
         t_end = (done + n) / fs
-        target = np.array([np.interp(t_end, times, frames[:, j]) for j in range(frames.shape[1])])
+        target = _frame_at(times, frames, t_end)
         ramp = 0.5 - 0.5 * math.cos(math.pi * min(1.0, t_end / onset)) if onset > 0 else 1.0
         if ramp < 1.0 or done == 0:
             syn._gp.assign(np.tile(replace(glottis, subglottal_pressure=ps * ramp).row(True), (1, 1)))
@@ -305,6 +305,17 @@ def synthesize(
         out_g.append(b.glottal_flow[0])
         done += n
     return Sound(np.concatenate(out_p), np.concatenate(out_u), np.concatenate(out_g), fs, glottis.q)
+
+
+def _frame_at(times: np.ndarray, frames: np.ndarray, t: float) -> np.ndarray:
+    """Areas at time ``t``: linear between frames, held outside their span."""
+    if t <= times[0] or len(times) == 1:
+        return frames[0]
+    if t >= times[-1]:
+        return frames[-1]
+    k = int(np.searchsorted(times, t, side="right")) - 1
+    w = (t - times[k]) / (times[k + 1] - times[k])
+    return (1.0 - w) * frames[k] + w * frames[k + 1]
 
 
 def glottal_f0(areas, length, *, q: float = 1.0, seconds: float = 0.25, fs: float = 44100.0, **kw) -> float:
