@@ -150,6 +150,13 @@ class TubeSynth:
         """Areas (N,) or (V, N) m² glottis → lips that the tract reaches at the end of the next buffer."""
         self._areas = self._check_areas(areas)
 
+    def set_glottis(self, glottis: TwoMassParams):
+        """Change the glottis parameters (e.g. subglottal pressure or Q) from the next buffer on."""
+        if self.glottis is None:
+            raise InputError("this TubeSynth has no glottis (it was built with glottis=None)")
+        self.glottis = glottis
+        self._gp.assign(np.tile(glottis.row(True), (self.voices, 1)))
+
     def reset(self):
         """Silence: zero pressures, flows, walls and the glottis (masses at rest)."""
         for arr in (self._cells, self._lip, self._gs):
@@ -292,13 +299,15 @@ def synthesize(
     n_total = int(round(duration * fs))
     out_p, out_u, out_g = [], [], []
     done = 0
+    last_ramp = None
     while done < n_total:
         n = min(buffer, n_total - done)
         t_end = (done + n) / fs
         target = _frame_at(times, frames, t_end)
         ramp = 0.5 - 0.5 * math.cos(math.pi * min(1.0, t_end / onset)) if onset > 0 else 1.0
-        if ramp < 1.0 or done == 0:
-            syn._gp.assign(np.tile(replace(glottis, subglottal_pressure=ps * ramp).row(True), (1, 1)))
+        if ramp != last_ramp:
+            syn.set_glottis(replace(glottis, subglottal_pressure=ps * ramp))
+            last_ramp = ramp
         b = syn.run(n, target)
         out_p.append(b.pressure[0])
         out_u.append(b.lip_flow[0])
