@@ -60,7 +60,7 @@ def add_commands(subparsers):
     p.add_argument("--pressure", type=float, default=800.0, help="subglottal pressure (Pa, default %(default)s)")
     p.add_argument("--duration", type=float, help="seconds (default: the last frame's time, or 0.5 s for one frame)")
     p.add_argument("--fs", type=float, default=44100.0, help="sample rate (Hz)")
-    p.add_argument("--cells", type=int, default=40, help="tube cells (default %(default)s)")
+    p.add_argument("--cells", type=int, help="tube cells (default: the finest grid with one step per sample, 20 for 17.5 cm)")
     _tube_options(p)
     p.add_argument("--out", required=True, help="WAV file to write")
     p.add_argument("--plot", help="also draw a spectrogram (with LPC formant tracks) to this PNG")

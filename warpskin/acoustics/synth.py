@@ -61,6 +61,15 @@ def resample_areas(areas, n_cells: int) -> np.ndarray:
     return np.diff(vol, axis=-1) / (n / n_cells)
 
 
+def auto_cells(length: float, fs: float, c: float, cfl: float) -> int:
+    """The finest grid that needs one step per audio sample: c·dt ≤ cfl·h (at least 8 cells).
+
+    For 17.5 cm at 44.1 kHz (c = 350 m/s, cfl = 0.95) this is 20 cells of 8.75 mm; the staggered
+    grid's dispersion then shifts F1–F4 by less than 0.3 % (CFL number 0.91).
+    """
+    return max(8, int(math.floor(length * fs * cfl / c)))
+
+
 def substeps_for(length: float, n_cells: int, fs: float, c: float, cfl: float) -> int:
     """Sub-steps per audio sample so that c·dt ≤ cfl·h."""
     return max(1, math.ceil(c * n_cells / (fs * length * cfl)))
@@ -76,7 +85,7 @@ class BufferOutput:
 
 
 class TubeSynth:
-    """V voices of an M-cell tube of length ``length`` m at ``fs`` Hz.
+    """V voices of an M-cell tube of length ``length`` m at ``fs`` Hz (``n_cells=None``: :func:`auto_cells`).
 
     glottis: :class:`TwoMassParams` (or None for a prescribed inlet flow, see :meth:`run`);
     ``cfl`` ≤ 1 sets the sub-steps; ``device`` a Warp device ('cpu', 'cuda:0').
@@ -84,7 +93,7 @@ class TubeSynth:
 
     def __init__(
         self,
-        n_cells: int = 40,
+        n_cells: int | None = 40,
         length: float = 0.175,
         *,
         fs: float = 44100.0,
@@ -97,6 +106,8 @@ class TubeSynth:
     ):
         from ..device import init_warp, resolve_device
 
+        if n_cells is None:
+            n_cells = auto_cells(length, fs, params.c, cfl) if length > 0 and fs > 0 else 2
         if int(n_cells) < 2:
             raise InputError(f"n_cells must be >= 2, got {n_cells}")
         if not (0 < cfl <= 1.0):
@@ -115,7 +126,7 @@ class TubeSynth:
         self.params = params
         self.glottis = glottis
         self.substeps = substeps_for(self.length, self.n_cells, self.fs, params.c, cfl)
-        self.chunk = 16  # samples between exact coefficient updates while the areas move
+        self.chunk = 32  # samples between exact coefficient updates while the areas move (0.73 ms)
         self.dt = 1.0 / (self.fs * self.substeps)
         d = self.device
         v, m = self.voices, self.n_cells
@@ -130,6 +141,9 @@ class TubeSynth:
         self._gs = wp.zeros(v, dtype=vec5, device=d)  # (x1, x2, v1, v2, Ug)
         self._coef = wp.zeros(v * m, dtype=vec10, device=d)
         self._n_alloc = 0
+        self._cmd = None  # recorded launch, re-used while the buffer length stays the same
+        self._cmd_n = -1
+        self._static_uploaded = False
         self.samples_done = 0
         self._areas = None
         self.set_areas(np.full(m, 3e-4) if areas is None else areas)
@@ -169,6 +183,7 @@ class TubeSynth:
             self._src = wp.zeros((v, n), dtype=float, device=d)
             self._out = [wp.zeros((v, n), dtype=float, device=d) for _ in range(3)]
             self._n_alloc = n
+            self._cmd = None
 
     def launch(self, n_samples: int, source=None):
         """Launch one buffer (no host synchronisation): areas go from the previous target to the current.
@@ -185,17 +200,26 @@ class TubeSynth:
         if source is not None:
             s = np.broadcast_to(np.asarray(source, dtype=np.float32), (self.voices, n))
             self._src.assign(np.ascontiguousarray(s))
-        self._a0.assign(self._areas_prev.astype(np.float32))
-        self._a1.assign(self._areas.astype(np.float32))
-        # moving areas: exact coefficients every `chunk` samples (0.36 ms at 44.1 kHz)
-        chunk = n if np.array_equal(self._areas_prev, self._areas) else self.chunk
-        wp.launch(
-            K.tube_run_buffer,
-            dim=self.voices,
-            inputs=[self._a0, self._a1, self._length, self._tp, self._gp, self._src, n, self.substeps, chunk, self.dt, self._coef],
-            outputs=[self._cells, self._lip, self._gs, *self._out],
-            device=self.device,
-        )
+        static = np.array_equal(self._areas_prev, self._areas)
+        if not (static and self._static_uploaded):
+            self._a0.assign(self._areas_prev.astype(np.float32))
+            self._a1.assign(self._areas.astype(np.float32))
+        self._static_uploaded = static
+        # moving areas: exact coefficients every `chunk` samples
+        chunk = n if static else self.chunk
+        if self._cmd is None or self._cmd_n != n:
+            self._cmd = wp.launch(
+                K.tube_run_buffer,
+                dim=self.voices,
+                inputs=[self._a0, self._a1, self._length, self._tp, self._gp, self._src, n, self.substeps, chunk,
+                        self.dt, self._coef],
+                outputs=[self._cells, self._lip, self._gs, *self._out],
+                device=self.device,
+                record_cmd=True,
+            )  # fmt: skip
+            self._cmd_n = n
+        self._cmd.set_param_by_name("chunk", chunk)
+        self._cmd.launch()
         self._areas_prev = self._areas.copy()
         self.samples_done += n
 
@@ -263,7 +287,7 @@ def synthesize(
     *,
     duration: float | None = None,
     fs: float = 44100.0,
-    n_cells: int = 40,
+    n_cells: int | None = None,
     buffer: int = 512,
     params: TubeParams = TubeParams(),
     glottis: TwoMassParams = TwoMassParams(),
@@ -272,7 +296,8 @@ def synthesize(
     device=None,
 ) -> Sound:
     """Synthesize a vowel or a transition: area ``frames`` (T, N) m² (glottis → lips) at ``times`` (T,) s,
-    interpolated linearly in time (held after the last frame). ``f0`` Hz picks the glottis Q by
+    interpolated linearly in time (held after the last frame); they are averaged onto ``n_cells``
+    tube cells (default: :func:`auto_cells`, one step per sample). ``f0`` Hz picks the glottis Q by
     calibration (:func:`q_for_f0`); otherwise ``glottis.q`` is used. The subglottal pressure rises
     over ``onset`` s (a raised-cosine ramp) to avoid a click.
     """
@@ -332,7 +357,7 @@ def glottal_f0(areas, length, *, q: float = 1.0, seconds: float = 0.25, fs: floa
     from dataclasses import replace
 
     glottis = kw.pop("glottis", TwoMassParams())
-    syn = TubeSynth(kw.pop("n_cells", 40), length, fs=fs, glottis=replace(glottis, q=q), areas=areas, **kw)
+    syn = TubeSynth(kw.pop("n_cells", None), length, fs=fs, glottis=replace(glottis, q=q), areas=areas, **kw)
     n = int(seconds * fs)
     ug = syn.run(n).glottal_flow[0]
     return estimate_f0(ug[n // 2 :], fs)
