@@ -198,3 +198,26 @@ def test_artisynth_airway_areas(wp, airway_data, tmp_path):
     f = tmp_path / "c.txt"
     f.write_text("# x z (mm)\n" + "\n".join(f"{x} {z}" for x, z in ARTISYNTH_CENTRELINE_MM))
     np.testing.assert_allclose(read_centreline(f, scale=1e-3), line)
+
+
+def test_recentre_moves_planes_onto_the_axis(wp):
+    pts, faces = straight_tube(0.1, 0.01, 0.01, n=32)
+    line = np.array([[0.004, 0, 0.01], [0.004, 0, 0.09]])  # parallel to the axis, 4 mm off
+    af = area_function(pts, faces, line, n_planes=5, recentre=1)
+    np.testing.assert_allclose(af.planes.centres[:, :2], 0.0, atol=1e-6)
+    np.testing.assert_allclose(af.areas, ngon_area(32, 0.01, 0.01), rtol=1e-5)
+
+
+def test_skin_voice_follows_a_deforming_tube(wp):
+    from warpskin.acoustics.voice import SkinVoice
+
+    pts, faces = straight_tube(0.17, 0.01, 0.01, n=16, rings=18)
+    line = np.array([[0, 0, 0.0005], [0, 0, 0.1695]])
+    voice = SkinVoice(faces, len(pts), line, n_planes=20)
+    out = []
+    for k in range(6):  # the tube narrows by 30 % over six 10 ms frames
+        s = 1.0 - 0.05 * k
+        out.append(voice.step(pts * [s, s, 1.0], 0.01))
+        np.testing.assert_allclose(voice.area_function.areas, ngon_area(16, 0.01 * s, 0.01 * s), rtol=1e-4)
+    audio = np.concatenate(out)
+    assert audio.shape == (6 * 441,) and np.isfinite(audio).all() and audio.std() > 0

@@ -160,9 +160,12 @@ class TubeSynth:
             check_tract(row, self.length)
         return resample_areas(a, self.n_cells)
 
-    def set_areas(self, areas):
-        """Areas (N,) or (V, N) m² glottis → lips that the tract reaches at the end of the next buffer."""
+    def set_areas(self, areas, *, now: bool = False):
+        """Areas (N,) or (V, N) m² glottis → lips that the tract reaches at the end of the next buffer
+        (``now``: the tract takes the shape at once, without interpolation)."""
         self._areas = self._check_areas(areas)
+        if now:
+            self._areas_prev = self._areas.copy()
 
     def set_glottis(self, glottis: TwoMassParams):
         """Change the glottis parameters (e.g. subglottal pressure or Q) from the next buffer on."""
