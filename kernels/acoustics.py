@@ -248,9 +248,9 @@ vec10 = wp.types.vector(length=10, dtype=wp.float32)
 # change over the buffer); the face is the one to the right of the cell (the lips for the last cell)
 C_ALPHA = 0  # face: U_new = alpha·U + beta·dp
 C_BETA = 2
-C_AREA = 4  # cell: A
-C_INVA = 6  # cell: 1/A
-C_CIRC = 8  # cell: circumference 2√(πA)
+C_KAPPA = 4  # cell: ρc²·dt/(h·A)
+C_HCIRC = 6  # cell: h times the circumference 2√(πA)
+C_SIGMA = 8  # cell: area change per step / (ρc²·dt/h), constant within a chunk (single value)
 
 
 @wp.func
@@ -297,33 +297,53 @@ def buffer_coefficients(
     dt: float,
     fa: float,
     fb: float,
+    n_steps: int,
+    reuse: bool,
+    lip_prev: wp.vec4,
     coef: wp.array(dtype=vec10),
 ):
     """Coefficients of every cell and face at fractions ``fa`` and ``fb`` of the buffer (areas
     interpolated linearly from area0 to area1, clamped to T_MIN_AREA); the step interpolates them
-    linearly in time between. Returns the lip load's (g, Δg, dt·g/L_R, Δ) (vec4)."""
+    linearly in time between. ``reuse``: the values at ``fa`` are the end values of the previous
+    chunk (already in ``coef`` and ``lip_prev``), so only the end values are computed. Returns the
+    lip load's (g, Δg, dt·g/L_R, Δ) (vec4)."""
     m_cells = area0.shape[1]
     amin = tp[v, T_MIN_AREA]
+    k1 = tp[v, T_RHO] * tp[v, T_C] * tp[v, T_C] * dt / h
     for i in range(m_cells):
         a0 = wp.max(_lerp(area0[v, i], area1[v, i], fa), amin)
         a1 = wp.max(_lerp(area0[v, i], area1[v, i], fb), amin)
-        f0 = wp.vec4(0.0)
         f1 = wp.vec4(0.0)
         if i + 1 < m_cells:
-            a0r = wp.max(_lerp(area0[v, i + 1], area1[v, i + 1], fa), amin)
             a1r = wp.max(_lerp(area0[v, i + 1], area1[v, i + 1], fb), amin)
-            b0 = momentum_coefficients(a0, a0r, h, tp, v, dt)
             b1 = momentum_coefficients(a1, a1r, h, tp, v, dt)
-            f0 = wp.vec4(b0[0], b0[1], 0.0, 0.0)
             f1 = wp.vec4(b1[0], b1[1], 0.0, 0.0)
         else:
-            f0 = lip_coefficients(a0, h, tp, v, dt)
             f1 = lip_coefficients(a1, h, tp, v, dt)
-        c0 = 2.0 * wp.sqrt(wp.pi * a0)
-        c1 = 2.0 * wp.sqrt(wp.pi * a1)
+        kap1 = k1 / a1
+        c1 = 2.0 * h * wp.sqrt(wp.pi * a1)
+        f0 = wp.vec4(0.0)
+        kap0 = float(0.0)
+        c0 = float(0.0)
+        if reuse:
+            old = coef[v * m_cells + i]
+            f0 = wp.vec4(old[C_ALPHA] + old[C_ALPHA + 1], old[C_BETA] + old[C_BETA + 1], lip_prev[0] + lip_prev[1],
+                         lip_prev[2] + lip_prev[3])  # fmt: skip
+            kap0 = old[C_KAPPA] + old[C_KAPPA + 1]
+            c0 = old[C_HCIRC] + old[C_HCIRC + 1]
+        else:
+            if i + 1 < m_cells:
+                a0r = wp.max(_lerp(area0[v, i + 1], area1[v, i + 1], fa), amin)
+                b0 = momentum_coefficients(a0, a0r, h, tp, v, dt)
+                f0 = wp.vec4(b0[0], b0[1], 0.0, 0.0)
+            else:
+                f0 = lip_coefficients(a0, h, tp, v, dt)
+            kap0 = k1 / a0
+            c0 = 2.0 * h * wp.sqrt(wp.pi * a0)
         coef[v * m_cells + i] = vec10(
-            f0[0], f1[0] - f0[0], f0[1], f1[1] - f0[1], a0, a1 - a0, 1.0 / a0, 1.0 / a1 - 1.0 / a0, c0, c1 - c0
-        )
+            f0[0], f1[0] - f0[0], f0[1], f1[1] - f0[1], kap0, kap1 - kap0, c0, c1 - c0,
+            (a1 - a0) / (float(n_steps) * k1), 0.0,
+        )  # fmt: skip
         if i + 1 == m_cells:
             return wp.vec4(f0[2], f1[2] - f0[2], f0[3], f1[3] - f0[3])
     return wp.vec4(0.0)
@@ -337,12 +357,13 @@ def wall_velocity(w: float, y: float, p: float, wa: float, wb: float, k: float):
 
 
 @wp.func
-def continuity_cell(p: float, u_in: float, u_out: float, a_old: float, da: float, inv_a_new: float, circ: float,
-                    wall_v: float, k1: float, h: float, rc2: float):
-    """New pressure (Pa) of a cell, d(A p)/dt/(ρc²) = (U_in − U_out)/h − C·w − dA/dt (moving wall);
-    k1 = ρc²·dt/h, da = area change over the step (m²). Written as p + (increment)/A_new so that
-    an approximate 1/A_new only scales the increment (A_new p_new = A_old p + X)."""
-    return p + (k1 * (u_in - u_out - h * circ * wall_v) - rc2 * da - da * p) * inv_a_new
+def continuity_cell(p: float, u_in: float, u_out: float, kappa: float, hcirc: float, sigma: float, wall_v: float,
+                    rc2: float):
+    """New pressure (Pa) of a cell, d(A p)/dt/(ρc²) = (U_in − U_out)/h − C·w − dA/dt (moving wall):
+    A_new p_new = A_old p + k1·(U_in − U_out − hC·w) − (ρc² + p)·ΔA with k1 = ρc²dt/h, written as
+    p_new = p + κ·(U_in − U_out − hC·w − (ρc² + p)·σ), κ = k1/A_new, σ = ΔA/k1, so that an
+    interpolated κ only scales the increment."""
+    return p + kappa * (u_in - u_out - hcirc * wall_v - (rc2 + p) * sigma)
 
 
 @wp.kernel
@@ -404,8 +425,9 @@ def tube_run_buffer(
             # coefficients at the ends of the next chunk of samples, interpolated linearly within it
             n_end = wp.min(n + chunk, n_samples)
             lipc = buffer_coefficients(
-                area0, area1, tp, v, h, dt, float(n) / float(n_samples), float(n_end) / float(n_samples), coef
-            )
+                area0, area1, tp, v, h, dt, float(n) / float(n_samples), float(n_end) / float(n_samples),
+                (n_end - n) * substeps, n > 0, lipc, coef,
+            )  # fmt: skip
             inv_total = 1.0 / float((n_end - n) * substeps)
             k = int(0)
         ug = source[v, n]
@@ -416,7 +438,7 @@ def tube_run_buffer(
             # source: glottal flow into face 0 (the glottis sees the inlet pressure in Pa)
             if glottis_on:
                 c0 = coef[base]
-                a_in = c0[C_AREA] + fa * c0[C_AREA + 1]
+                a_in = k1 / (c0[C_KAPPA] + fa * c0[C_KAPPA + 1])
                 p_in = cells[base][0]
                 for j in range(nsub_g):
                     gst = two_mass_substep(gpar, gst, p_in, a_in, dtg)
@@ -445,11 +467,9 @@ def tube_run_buffer(
                 if wall_on:
                     w = wall_velocity(st[2], y, p, wa, wb, wk)
                     y = y + dt * w
-                a_old = cf[C_AREA] + fa * cf[C_AREA + 1]
-                da = cf[C_AREA + 1] * inv_total
-                inv_a = cf[C_INVA] + fb * cf[C_INVA + 1]
-                circ = cf[C_CIRC] + fb * cf[C_CIRC + 1]
-                p_new = continuity_cell(p, u_in, u_out, a_old, da, inv_a, circ, w, k1, h, rc2)
+                kappa = cf[C_KAPPA] + fb * cf[C_KAPPA + 1]
+                hcirc = cf[C_HCIRC] + fb * cf[C_HCIRC + 1]
+                p_new = continuity_cell(p, u_in, u_out, kappa, hcirc, cf[C_SIGMA], w, rc2)
                 cells[base + i] = wp.vec4(p_new, u_out, w, y)
                 u_in = u_out
                 st = nxt

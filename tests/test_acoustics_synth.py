@@ -31,6 +31,22 @@ def test_kernel_matches_numpy_reference(wp):
     assert np.max(np.abs(got - ref)) < 2e-4 * np.max(np.abs(ref))
 
 
+def test_moving_areas_match_numpy_reference(wp):
+    # the tract moves /i/ -> /a/ within one 60 ms buffer (fast): the kernel's chunked coefficients and
+    # moving-wall term against a reference with exact areas at every step
+    ai, aa = (resample_areas(fant_vowel(v)[0], 40) for v in "ia")
+    src = np.full(2646, 1e-4)
+    ref = run_tube_numpy(ai, 0.17, src, areas_end=aa)
+    for chunk, tol in ((1, 3e-4), (TubeSynth(40, 0.17).chunk, 5e-3)):  # exact every sample / the default
+        syn = TubeSynth(40, 0.17, glottis=None, areas=ai)
+        syn.chunk = chunk
+        got = syn.run(len(src), areas=aa, source=src).lip_flow[0]
+        assert np.max(np.abs(got - ref)) < tol * np.max(np.abs(ref)), chunk
+    # the moving wall matters: the same run with the areas held gives a clearly different flow
+    held = run_tube_numpy(ai, 0.17, src)
+    assert np.max(np.abs(held - ref)) > 0.05 * np.max(np.abs(ref))
+
+
 @pytest.mark.parametrize("vowel", ["uniform", "a", "i"])
 def test_impulse_response_agrees_with_transfer_function(wp, vowel):
     if vowel == "uniform":
