@@ -42,6 +42,10 @@ def test_moving_areas_match_numpy_reference(wp):
         syn.chunk = chunk
         got = syn.run(len(src), areas=aa, source=src).lip_flow[0]
         assert np.max(np.abs(got - ref)) < tol * np.max(np.abs(ref)), chunk
+    # the same straight-line motion split into 6 buffers (the device area buffers are ping-ponged)
+    syn = TubeSynth(40, 0.17, glottis=None, areas=ai)
+    parts = [syn.run(441, areas=ai + (aa - ai) * (k + 1) / 6, source=src[:441]).lip_flow[0] for k in range(6)]
+    assert np.max(np.abs(np.concatenate(parts) - ref)) < 5e-3 * np.max(np.abs(ref))
     # the moving wall matters: the same run with the areas held gives a clearly different flow
     held = run_tube_numpy(ai, 0.17, src)
     assert np.max(np.abs(held - ref)) > 0.05 * np.max(np.abs(ref))

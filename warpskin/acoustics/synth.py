@@ -143,7 +143,8 @@ class TubeSynth:
         self._n_alloc = 0
         self._cmd = None  # recorded launch, re-used while the buffer length stays the same
         self._cmd_n = -1
-        self._static_uploaded = False
+        self._dev = [self._a0, self._a1]  # device area buffers (start, end) and what they hold
+        self._host = [None, None]
         self.samples_done = 0
         self._areas = None
         self.set_areas(np.full(m, 3e-4) if areas is None else areas)
@@ -154,10 +155,11 @@ class TubeSynth:
         a = np.asarray(areas, dtype=np.float64)
         if a.ndim == 1:
             a = np.tile(a, (self.voices, 1))
-        if a.ndim != 2 or a.shape[0] != self.voices:
+        if a.ndim != 2 or a.shape[0] != self.voices or a.shape[1] < 1:
             raise InputError(f"areas: expected ({self.voices}, N) or (N,), got shape {a.shape}")
-        for row in a:
-            check_tract(row, self.length)
+        if not (np.isfinite(a).all() and (a > 0).all()):
+            for row in a:
+                check_tract(row, self.length)  # raises, naming the section
         return resample_areas(a, self.n_cells)
 
     def set_areas(self, areas, *, now: bool = False):
@@ -203,24 +205,36 @@ class TubeSynth:
         if source is not None:
             s = np.broadcast_to(np.asarray(source, dtype=np.float32), (self.voices, n))
             self._src.assign(np.ascontiguousarray(s))
-        static = np.array_equal(self._areas_prev, self._areas)
-        if not (static and self._static_uploaded):
-            self._a0.assign(self._areas_prev.astype(np.float32))
-            self._a1.assign(self._areas.astype(np.float32))
-        self._static_uploaded = static
+        start, end = self._areas_prev.astype(np.float32), self._areas.astype(np.float32)
+        static = np.array_equal(start, end)
+        # device area buffers are ping-ponged: the last buffer's end shape is this one's start
+        if self._host[1] is not None and np.array_equal(start, self._host[1]):
+            self._dev.reverse()
+            self._host.reverse()
+        elif self._host[0] is None or not np.array_equal(start, self._host[0]):
+            self._dev[0].assign(start)
+            self._host[0] = start
+        if static:
+            a_end = self._dev[0]
+        else:
+            self._dev[1].assign(end)
+            self._host[1] = end
+            a_end = self._dev[1]
         # moving areas: exact coefficients every `chunk` samples
         chunk = n if static else self.chunk
         if self._cmd is None or self._cmd_n != n:
             self._cmd = wp.launch(
                 K.tube_run_buffer,
                 dim=self.voices,
-                inputs=[self._a0, self._a1, self._length, self._tp, self._gp, self._src, n, self.substeps, chunk,
+                inputs=[self._dev[0], self._dev[1], self._length, self._tp, self._gp, self._src, n, self.substeps, chunk,
                         self.dt, self._coef],
                 outputs=[self._cells, self._lip, self._gs, *self._out],
                 device=self.device,
                 record_cmd=True,
             )  # fmt: skip
             self._cmd_n = n
+        self._cmd.set_param_by_name("area0", self._dev[0])
+        self._cmd.set_param_by_name("area1", a_end)
         self._cmd.set_param_by_name("chunk", chunk)
         self._cmd.launch()
         self._areas_prev = self._areas.copy()
