@@ -10,8 +10,8 @@ Area files are JSON, SI units (see :mod:`warpskin.acoustics.areafile`).
 
 from __future__ import annotations
 
-import argparse
 import json
+import os
 import sys
 import time
 
@@ -32,7 +32,8 @@ def add_commands(subparsers):
     p.add_argument("--mesh", required=True, help="triangle mesh (OBJ)")
     p.add_argument("--centreline", required=True, help="text file, one point per line: 'x y z' or 'x z' (y = 0)")
     p.add_argument("--planes", type=int, default=20, help="number of cut planes (default %(default)s)")
-    p.add_argument("--scale", type=float, default=1.0, help="multiplies mesh and centreline coordinates to give metres")
+    p.add_argument("--scale", type=float, default=1.0, help="multiplies the mesh coordinates to give metres")
+    p.add_argument("--centreline-scale", type=float, help="multiplies the centreline coordinates (default: --scale)")
     p.add_argument(
         "--lips-first", action="store_true", help="the centreline runs lips -> glottis (default glottis -> lips)"
     )
@@ -97,7 +98,8 @@ def cmd_areas(args) -> int:
     from .areas import area_function, read_centreline
 
     mesh = read_obj(args.mesh, scale=args.scale)
-    line = read_centreline(args.centreline, scale=args.scale)
+    cscale = args.scale if args.centreline_scale is None else args.centreline_scale
+    line = read_centreline(args.centreline, scale=cscale)
     t0 = time.perf_counter()
     af = area_function(
         mesh.points,
@@ -125,7 +127,7 @@ def cmd_areas(args) -> int:
     if args.plot:
         from .plots import plot_area_function
 
-        plot_area_function(args.plot, areas, af.length, title=f"Area function of {args.mesh}")
+        plot_area_function(args.plot, areas, af.length, title=f"Area function of {os.path.basename(args.mesh)}")
     return 0
 
 
@@ -226,7 +228,7 @@ def cmd_formants(args) -> int:
     if args.plot:
         from .plots import plot_f1_f2
 
-        plot_f1_f2(args.plot, points, title=f"F1–F2 of {path}")
+        plot_f1_f2(args.plot, points, title=f"F1–F2 of {os.path.basename(path)}")
     return 0
 
 

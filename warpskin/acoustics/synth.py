@@ -310,10 +310,12 @@ def synthesize(
     glottis: TwoMassParams = TwoMassParams(),
     f0: float | None = None,
     onset: float = 0.02,
+    interpolation: str = "smooth",
     device=None,
 ) -> Sound:
     """Synthesize a vowel or a transition: area ``frames`` (T, N) m² (glottis → lips) at ``times`` (T,) s,
-    interpolated linearly in time (held after the last frame); they are averaged onto ``n_cells``
+    interpolated in time (``interpolation`` 'smooth': raised cosine between frames, 'linear'; held
+    after the last frame; linear within each audio buffer); they are averaged onto ``n_cells``
     tube cells (default: :func:`auto_cells`, one step per sample). ``f0`` Hz picks the glottis Q by
     calibration (:func:`q_for_f0`); otherwise ``glottis.q`` is used. The subglottal pressure rises
     over ``onset`` s (a raised-cosine ramp) to avoid a click.
@@ -326,6 +328,8 @@ def synthesize(
         raise InputError(f"area frames: {len(times)} times but frames of shape {frames.shape}")
     if len(times) > 1 and np.any(np.diff(times) <= 0):
         raise InputError("area frames: times must increase")
+    if interpolation not in ("smooth", "linear"):
+        raise InputError(f"interpolation must be 'smooth' or 'linear', got {interpolation!r}")
     duration = float(times[-1] if duration is None else duration)
     if not duration > 0:
         raise InputError(f"duration must be > 0 s, got {duration} (give it, or frames spanning a time)")
@@ -345,7 +349,7 @@ def synthesize(
     while done < n_total:
         n = min(buffer, n_total - done)
         t_end = (done + n) / fs
-        target = _frame_at(times, frames, t_end)
+        target = _frame_at(times, frames, t_end, interpolation == "smooth")
         ramp = 0.5 - 0.5 * math.cos(math.pi * min(1.0, t_end / onset)) if onset > 0 else 1.0
         if ramp != last_ramp:
             syn.set_glottis(replace(glottis, subglottal_pressure=ps * ramp))
@@ -358,14 +362,18 @@ def synthesize(
     return Sound(np.concatenate(out_p), np.concatenate(out_u), np.concatenate(out_g), fs, glottis.q)
 
 
-def _frame_at(times: np.ndarray, frames: np.ndarray, t: float) -> np.ndarray:
-    """Areas at time ``t``: linear between frames, held outside their span."""
+def _frame_at(times: np.ndarray, frames: np.ndarray, t: float, smooth: bool = True) -> np.ndarray:
+    """Areas at time ``t`` between frames, held outside their span: linear, or (``smooth``) with a
+    raised-cosine weight, so that the walls stop at every target (a sudden change of dA/dt is a
+    volume-velocity step that the moving-wall term turns into a click)."""
     if t <= times[0] or len(times) == 1:
         return frames[0]
     if t >= times[-1]:
         return frames[-1]
     k = int(np.searchsorted(times, t, side="right")) - 1
     w = (t - times[k]) / (times[k + 1] - times[k])
+    if smooth:
+        w = 0.5 - 0.5 * math.cos(math.pi * w)
     return (1.0 - w) * frames[k] + w * frames[k + 1]
 
 
