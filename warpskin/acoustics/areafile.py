@@ -16,7 +16,7 @@
 
 ``length`` is the tract length (m), shared by all frames; each frame has N areas (m², the same N in
 every frame) of N equal sections ordered from the glottis to the lips, and a time (s, increasing).
-Synthesis interpolates linearly between frames and holds the last one. Optional keys: "source"
+Synthesis moves between frames (raised-cosine weight by default) and holds the last one. Optional keys: "source"
 (a free-text description) and, per frame, "s" (the sections' normalised arc lengths).
 """
 
