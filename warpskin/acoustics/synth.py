@@ -143,6 +143,7 @@ class TubeSynth:
         self._n_alloc = 0
         self._cmd = None  # recorded launch, re-used while the buffer length stays the same
         self._cmd_n = -1
+        self._cmd_params = None
         self._dev = [self._a0, self._a1]  # device area buffers (start, end) and what they hold
         self._host = [None, None]
         self.samples_done = 0
@@ -233,9 +234,13 @@ class TubeSynth:
                 record_cmd=True,
             )  # fmt: skip
             self._cmd_n = n
-        self._cmd.set_param_by_name("area0", self._dev[0])
-        self._cmd.set_param_by_name("area1", a_end)
-        self._cmd.set_param_by_name("chunk", chunk)
+            self._cmd_params = None
+        params = (self._dev[0], a_end, chunk)
+        if params != self._cmd_params:  # (re)bind only what changed: binding costs a few µs each
+            for name, value, old in zip(("area0", "area1", "chunk"), params, self._cmd_params or (None,) * 3):
+                if value is not old:
+                    self._cmd.set_param_by_name(name, value)
+            self._cmd_params = params
         self._cmd.launch()
         self._areas_prev = self._areas.copy()
         self.samples_done += n

@@ -1,8 +1,8 @@
 """Acoustics: vocal-tract synthesis real-time factor and airway area-function time per frame.
 
-Synthesis: one voice (two-mass glottis + 40-cell tube, 44.1 kHz) in 512-sample buffers, as a real
-time factor (seconds of audio per second of compute), beside the float64 NumPy implementation of
-the same tube (:mod:`warpskin.acoustics.tube_numpy`, prescribed inlet flow) and the Warp kernel on
+Synthesis: one voice (two-mass glottis + 40-cell tube, 44.1 kHz) in 735-sample buffers (one render
+frame at 60 fps, one kernel launch each), as a real-time factor (seconds of audio per second of
+compute), beside the float64 NumPy implementation of the same tube (:mod:`warpskin.acoustics.tube_numpy`, prescribed inlet flow) and the Warp kernel on
 the same prescribed flow. On CUDA, also many voices in one launch (one thread per voice).
 
 Area function: 20 planes on the ArtiSynth airway skin (8064 vertices, 15315 triangles) per frame:
@@ -71,7 +71,7 @@ def _synthesis_rows(wp, device, args):
 
     fs = 44100.0
     n_total = int(args.seconds * fs)
-    buf = 512
+    buf = 735  # one render frame at 60 fps: what SkinVoice.step hands the synthesizer
     areas = np.full(args.cells, 3e-4)
     rows = []
 
