@@ -244,8 +244,8 @@ def two_mass_substep(gp: vec22, gs: vec5, p1: float, a1: float, dt: float):
 
 vec10 = wp.types.vector(length=10, dtype=wp.float32)
 
-# per-buffer coefficients of cell i (``coef`` (V*M,) vec10): each pair is (value at the buffer start,
-# change over the buffer); the face is the one to the right of the cell (the lips for the last cell)
+# per-chunk coefficients of cell i (``coef`` (V*M,) vec10): each pair is (value at the chunk start,
+# change over the chunk); the face is the one to the right of the cell (the lips for the last cell)
 C_ALPHA = 0  # face: U_new = alpha·U + beta·dp
 C_BETA = 2
 C_KAPPA = 4  # cell: ρc²·dt/(h·A)
