@@ -12,8 +12,8 @@ def test_benchmark_smoke(wp, capsys, tmp_path):
     acoustics.add_arguments(p)
     args = p.parse_args(["--seconds", "0.02", "--repeat", "1", "--json", "--airway", str(tmp_path)])
     assert acoustics.main(args) == 0
-    out = capsys.readouterr().out
-    assert "realtime_factor" in out and "skipped" in out
+    cap = capsys.readouterr()
+    assert "realtime_factor" in cap.out and "skipped" in cap.err
 
 
 def test_numpy_segments_match_kernel(wp):

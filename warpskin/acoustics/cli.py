@@ -23,7 +23,9 @@ from ..errors import InputError
 def add_commands(subparsers):
     """Register the ``speech`` command group on the top-level ``warpskin`` sub-parsers."""
     sp = subparsers.add_parser(
-        "speech", help="airway area functions, vowel synthesis, formants", description=__doc__.splitlines()[0]
+        "speech",
+        help="airway area functions, vowel synthesis, formants",
+        description="Airway area functions from meshes, vowel synthesis and formant estimation.",
     )
     sub = sp.add_subparsers(dest="speech_command", metavar="SUBCOMMAND")
     sub.required = True

@@ -14,6 +14,7 @@ the airway data are absent.
 from __future__ import annotations
 
 import os
+import sys
 import time
 from pathlib import Path
 
@@ -108,7 +109,7 @@ def _synthesis_rows(wp, device, args):
     rows.append({"work": f"  same, areas moving every buffer", "impl": f"warp {device}",
                  "seconds": t_moving, "realtime_factor": audio / t_moving, "vs_numpy": t_np / t_moving})  # fmt: skip
     rows.append({"work": f"synthesis, {args.cells} sections on the default {half}-cell grid (substeps {syn20.substeps})",
-                 "impl": f"warp {device}", "seconds": t_half, "realtime_factor": audio / t_half, "vs_numpy": float("nan")})  # fmt: skip
+                 "impl": f"warp {device}", "seconds": t_half, "realtime_factor": audio / t_half, "vs_numpy": None})  # fmt: skip
     rows.append({"work": f"tube only ({args.cells} cells, substeps {syn.substeps}), 1 voice", "impl": f"warp {device}",
                  "seconds": t_src, "realtime_factor": audio / t_src, "vs_numpy": t_np / t_src})  # fmt: skip
     rows.append({"work": f"tube only ({args.cells} cells), 1 voice", "impl": "numpy float64",
@@ -129,7 +130,7 @@ def _area_rows(wp, device, args):
     folder = _airway_folder(args.airway)
     obj = folder / "airway" / "badinairwaylips_morphed_n.obj"
     if not obj.is_file():
-        print(f"# area-function benchmark skipped: airway mesh not found at {obj} (give --airway FOLDER)")
+        print(f"# area-function benchmark skipped: airway mesh not found at {obj} (give --airway FOLDER)", file=sys.stderr)
         return []
     mesh = read_obj(obj)
     line = np.array([[x, 0.0, z] for x, z in ARTISYNTH_CENTRELINE_MM]) * 1e-3
