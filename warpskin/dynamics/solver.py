@@ -481,12 +481,23 @@ class ImplicitEulerSolver:
                 m.stiffening(m, act)
         u_n = np.concatenate([s_in.node_qd.ravel(), s_in.body_qd.ravel()])
         u = np.zeros(self.ndof)
+        u_prev = u
         for it in range(self.newton_iterations):
-            x, bp, bq = self._poses_from(s_in, u, h, kin) if it else (s_in.node_q.copy(), s_in.body_q[:, :3].copy(),
-                                                                      s_in.body_q[:, 3:].copy())
-            if it == 0:
-                self._place_attached(x, bp, bq, s_in.node_q)
-            u = self._solve_once(s_in, u_n, u, x, bp, bq, kin, control, h, step, check=(it == 0 and self.check_inversion))
+            for backtrack in range(6):
+                if it == 0:
+                    x, bp, bq = s_in.node_q.copy(), s_in.body_q[:, :3].copy(), s_in.body_q[:, 3:].copy()
+                    self._place_attached(x, bp, bq, s_in.node_q)
+                else:
+                    x, bp, bq = self._poses_from(s_in, u, h, kin)
+                try:
+                    u_new = self._solve_once(s_in, u_n, u, x, bp, bq, kin, control, h, step,
+                                             check=self.check_inversion)
+                    break
+                except SimulationError:
+                    if it == 0 or backtrack == 5:
+                        raise
+                    u = 0.5 * (u_prev + u)  # the Newton iterate inverted an element: halve the update
+            u_prev, u = u, u_new
         # update the state
         x, bp, bq = self._poses_from(s_in, u, h, kin)
         self._project_positions(bp, bq)
