@@ -118,3 +118,17 @@ def test_bad_solver_options(wp):
     with pytest.raises(InputError, match="unknown node id 999"):
         b.add_fem(X, el, LinearMaterial(1e5, 0.3), density=1000.0)
         b.fix_nodes([999])
+
+
+def test_frozen_factorisation_stays_close_to_full_newton(wp):
+    X, el, fixed, model = _beam(material=MooneyRivlinMaterial(C10=2000, C20=500, kappa=20000), scalar="float64")
+    s_full, s_frozen = model.state(), model.state()
+    full, frozen = ImplicitEulerSolver(model), ImplicitEulerSolver(model, refactor_every=10)
+    for _ in range(20):
+        full.step(s_full, s_full, model.control(), 0.01)
+        frozen.step(s_frozen, s_frozen, model.control(), 0.01)
+    moved = np.abs(s_full.node_q - X).max()
+    assert moved > 1e-4
+    assert np.abs(s_frozen.node_q - s_full.node_q).max() < 0.02 * moved
+    with pytest.raises(InputError, match="refactor_every"):
+        ImplicitEulerSolver(model, refactor_every=0)

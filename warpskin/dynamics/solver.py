@@ -32,7 +32,8 @@ class ImplicitEulerSolver:
 
     def __init__(self, model, *, linear_solver: str = "direct", direct_method: str = "splu-sym",
                  newton_iterations: int = 1, gyro_iterations: int = 4, projection_iterations: int = 4,
-                 cg_rtol: float = 1e-6, cg_max_iter: int = 5000, check_inversion: bool = True):
+                 cg_rtol: float = 1e-6, cg_max_iter: int = 5000, check_inversion: bool = True,
+                 refactor_every: int = 1):
         if linear_solver not in ("direct", "cg"):
             raise InputError(f"linear_solver must be 'direct' or 'cg', got {linear_solver!r}")
         if direct_method not in ("splu-sym", "superlu"):
@@ -41,6 +42,14 @@ class ImplicitEulerSolver:
             raise InputError("newton_iterations must be >= 1")
         if linear_solver == "cg" and model.joints:
             raise InputError("the CG solver does not handle joints (KKT systems are indefinite); use 'direct'")
+        if refactor_every < 1:
+            raise InputError("refactor_every must be >= 1")
+        if refactor_every > 1 and (model.joints or any(b.kind == "dynamic" for b in model.bodies)
+                                   or model.springs or model.muscles):
+            raise InputError("refactor_every > 1 (frozen system matrix) is only for FEM models without dynamic bodies,"
+                             " joints, springs or point muscles")
+        self.refactor_every = int(refactor_every)
+        self._frozen = None  # (A, P, solve, step) of the last factorisation
         self.model = model
         self.linear_solver, self.direct_method = linear_solver, direct_method
         self.newton_iterations, self.gyro_iterations = newton_iterations, gyro_iterations
@@ -233,7 +242,7 @@ class ImplicitEulerSolver:
         return self._embed_map() @ ub if self._embedded else ub
 
     # ------------------------------------------------------------------ forces
-    def _fem_forces(self, x, step, check):
+    def _fem_forces(self, x, step, check, stiffness=True):
         """Elastic + fibre forces (n3,) and triplet values of K (per group)."""
         m = self.model
         wp = self.wp
@@ -241,7 +250,7 @@ class ImplicitEulerSolver:
         f = np.zeros(self.n3)
         kvals = {}
         for i, es in enumerate(m.element_sets):
-            es.eval_force_stiffness(self._x_dev)
+            es.eval_force_stiffness(self._x_dev, stiffness=stiffness)
             fe = es.f_elem.numpy().astype(np.float64).reshape(es.count, es.nn, 3)
             if check:
                 jm = es.jmin.numpy()
@@ -255,7 +264,7 @@ class ImplicitEulerSolver:
         for i, fs in enumerate(m.fibre_sets):
             fs.f_elem.zero_()
             fs.k_elem.zero_()
-            fs.eval_force_stiffness(self._x_dev)
+            fs.eval_force_stiffness(self._x_dev, stiffness=stiffness)
             fe = fs.f_elem.numpy().astype(np.float64).reshape(fs.count, fs.nn, 3)
             self._scatter(f, fs.elements_np, fe)
             kvals[("fibre", i)] = fs.k_elem.numpy().astype(np.float64).ravel()
@@ -528,7 +537,21 @@ class ImplicitEulerSolver:
 
     def _solve_once(self, s_in, u_n, u_k, x, bp, bq, kin, control, h, step, check):
         m = self.model
-        f, kvals = self._fem_forces(x, step, check)
+        frozen = self._frozen is not None and step - self._frozen[3] < self.refactor_every
+        f, kvals = self._fem_forces(x, step, check, stiffness=not frozen)
+        if frozen:  # modified Newton: reuse the last factorised matrix, forces only
+            A, P, solve, _ = self._frozen
+            fb = np.zeros(self.ndof)
+            fb[: self.n3] = f + (np.repeat(m.node_mass, 3).reshape(-1, 3) * m.gravity).ravel()
+            if m.consistent_mass is not None:
+                Mu = m.consistent_mass @ u_n[: self.n3]
+            else:
+                Mu = np.repeat(m.node_mass, 3) * u_n[: self.n3]
+            rhs = np.zeros(self.ndof)
+            rhs[: self.n3] = Mu
+            rhs += h * fb
+            ub = self._ubar(x, bp, kin)
+            return P @ solve(P.T @ (rhs - A @ ub)) + ub
         fb = np.zeros(self.ndof)
         fb[: self.n3] = f
         fb[: self.n3] += (np.repeat(m.node_mass, 3).reshape(-1, 3) * m.gravity).ravel() if m.node_count else 0.0
@@ -581,6 +604,8 @@ class ImplicitEulerSolver:
         G, _ = self._joint_rows(bp, bq)
         dyn_bodies = [b for b in np.flatnonzero(self.dyn)]
         solve = self._make_solver(Ared, None if G is None else G @ P, G, ub)
+        if self.refactor_every > 1:
+            self._frozen = (A, P, solve, step)
         u_full = None
         omega = {b: u_n[self._body_dofs(b)[3:]] for b in dyn_bodies}
         for g in range(max(1, self.gyro_iterations if dyn_bodies else 1)):
