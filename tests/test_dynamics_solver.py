@@ -121,14 +121,21 @@ def test_bad_solver_options(wp):
 
 
 def test_frozen_factorisation_stays_close_to_full_newton(wp):
+    """A soft beam swinging down through large rotations (0.2 m tip motion on 0.3 m)."""
     X, el, fixed, model = _beam(material=MooneyRivlinMaterial(C10=2000, C20=500, kappa=20000), scalar="float64")
-    s_full, s_frozen = model.state(), model.state()
-    full, frozen = ImplicitEulerSolver(model), ImplicitEulerSolver(model, refactor_every=10)
+    s_full = model.state()
+    full = ImplicitEulerSolver(model)
     for _ in range(20):
         full.step(s_full, s_full, model.control(), 0.01)
-        frozen.step(s_frozen, s_frozen, model.control(), 0.01)
     moved = np.abs(s_full.node_q - X).max()
-    assert moved > 1e-4
-    assert np.abs(s_frozen.node_q - s_full.node_q).max() < 0.02 * moved
+    assert moved > 0.1
+    errs = []
+    for every in (10, 2):
+        s = model.state()
+        frozen = ImplicitEulerSolver(model, refactor_every=every)
+        for _ in range(20):
+            frozen.step(s, s, model.control(), 0.01)
+        errs.append(np.abs(s.node_q - s_full.node_q).max())
+    assert errs[1] < 0.5 * errs[0] and errs[0] < 0.05 * moved
     with pytest.raises(InputError, match="refactor_every"):
         ImplicitEulerSolver(model, refactor_every=0)
