@@ -32,7 +32,8 @@ class ImplicitEulerSolver:
 
     def __init__(self, model, *, linear_solver: str = "direct", direct_method: str = "splu-sym",
                  newton_iterations: int = 1, gyro_iterations: int = 4, projection_iterations: int = 4,
-                 cg_rtol: float = 1e-6, cg_max_iter: int = 5000, check_inversion: bool = True):
+                 cg_rtol: float = 1e-6, cg_max_iter: int = 5000, check_inversion: bool = True,
+                 refactor_every: int = 1):
         if linear_solver not in ("direct", "cg"):
             raise InputError(f"linear_solver must be 'direct' or 'cg', got {linear_solver!r}")
         if direct_method not in ("splu-sym", "superlu"):
@@ -41,6 +42,14 @@ class ImplicitEulerSolver:
             raise InputError("newton_iterations must be >= 1")
         if linear_solver == "cg" and model.joints:
             raise InputError("the CG solver does not handle joints (KKT systems are indefinite); use 'direct'")
+        if refactor_every < 1:
+            raise InputError("refactor_every must be >= 1")
+        if refactor_every > 1 and (model.joints or any(b.kind == "dynamic" for b in model.bodies)
+                                   or model.springs or model.muscles):
+            raise InputError("refactor_every > 1 (frozen system matrix) is only for FEM models without dynamic bodies,"
+                             " joints, springs or point muscles")
+        self.refactor_every = int(refactor_every)
+        self._frozen = None  # (A, P, solve, step) of the last factorisation
         self.model = model
         self.linear_solver, self.direct_method = linear_solver, direct_method
         self.newton_iterations, self.gyro_iterations = newton_iterations, gyro_iterations
@@ -233,7 +242,7 @@ class ImplicitEulerSolver:
         return self._embed_map() @ ub if self._embedded else ub
 
     # ------------------------------------------------------------------ forces
-    def _fem_forces(self, x, step, check):
+    def _fem_forces(self, x, step, check, stiffness=True):
         """Elastic + fibre forces (n3,) and triplet values of K (per group)."""
         m = self.model
         wp = self.wp
@@ -241,7 +250,7 @@ class ImplicitEulerSolver:
         f = np.zeros(self.n3)
         kvals = {}
         for i, es in enumerate(m.element_sets):
-            es.eval_force_stiffness(self._x_dev)
+            es.eval_force_stiffness(self._x_dev, stiffness=stiffness)
             fe = es.f_elem.numpy().astype(np.float64).reshape(es.count, es.nn, 3)
             if check:
                 jm = es.jmin.numpy()
@@ -255,7 +264,7 @@ class ImplicitEulerSolver:
         for i, fs in enumerate(m.fibre_sets):
             fs.f_elem.zero_()
             fs.k_elem.zero_()
-            fs.eval_force_stiffness(self._x_dev)
+            fs.eval_force_stiffness(self._x_dev, stiffness=stiffness)
             fe = fs.f_elem.numpy().astype(np.float64).reshape(fs.count, fs.nn, 3)
             self._scatter(f, fs.elements_np, fe)
             kvals[("fibre", i)] = fs.k_elem.numpy().astype(np.float64).ravel()
@@ -481,12 +490,23 @@ class ImplicitEulerSolver:
                 m.stiffening(m, act)
         u_n = np.concatenate([s_in.node_qd.ravel(), s_in.body_qd.ravel()])
         u = np.zeros(self.ndof)
+        u_prev = u
         for it in range(self.newton_iterations):
-            x, bp, bq = self._poses_from(s_in, u, h, kin) if it else (s_in.node_q.copy(), s_in.body_q[:, :3].copy(),
-                                                                      s_in.body_q[:, 3:].copy())
-            if it == 0:
-                self._place_attached(x, bp, bq, s_in.node_q)
-            u = self._solve_once(s_in, u_n, u, x, bp, bq, kin, control, h, step, check=(it == 0 and self.check_inversion))
+            for backtrack in range(6):
+                if it == 0:
+                    x, bp, bq = s_in.node_q.copy(), s_in.body_q[:, :3].copy(), s_in.body_q[:, 3:].copy()
+                    self._place_attached(x, bp, bq, s_in.node_q)
+                else:
+                    x, bp, bq = self._poses_from(s_in, u, h, kin)
+                try:
+                    u_new = self._solve_once(s_in, u_n, u, x, bp, bq, kin, control, h, step,
+                                             check=self.check_inversion)
+                    break
+                except SimulationError:
+                    if it == 0 or backtrack == 5:
+                        raise
+                    u = 0.5 * (u_prev + u)  # the Newton iterate inverted an element: halve the update
+            u_prev, u = u, u_new
         # update the state
         x, bp, bq = self._poses_from(s_in, u, h, kin)
         self._project_positions(bp, bq)
@@ -517,7 +537,21 @@ class ImplicitEulerSolver:
 
     def _solve_once(self, s_in, u_n, u_k, x, bp, bq, kin, control, h, step, check):
         m = self.model
-        f, kvals = self._fem_forces(x, step, check)
+        frozen = self._frozen is not None and step - self._frozen[3] < self.refactor_every
+        f, kvals = self._fem_forces(x, step, check, stiffness=not frozen)
+        if frozen:  # modified Newton: reuse the last factorised matrix, forces only
+            A, P, solve, _ = self._frozen
+            fb = np.zeros(self.ndof)
+            fb[: self.n3] = f + (np.repeat(m.node_mass, 3).reshape(-1, 3) * m.gravity).ravel()
+            if m.consistent_mass is not None:
+                Mu = m.consistent_mass @ u_n[: self.n3]
+            else:
+                Mu = np.repeat(m.node_mass, 3) * u_n[: self.n3]
+            rhs = np.zeros(self.ndof)
+            rhs[: self.n3] = Mu
+            rhs += h * fb
+            ub = self._ubar(x, bp, kin)
+            return P @ solve(P.T @ (rhs - A @ ub)) + ub
         fb = np.zeros(self.ndof)
         fb[: self.n3] = f
         fb[: self.n3] += (np.repeat(m.node_mass, 3).reshape(-1, 3) * m.gravity).ravel() if m.node_count else 0.0
@@ -570,6 +604,8 @@ class ImplicitEulerSolver:
         G, _ = self._joint_rows(bp, bq)
         dyn_bodies = [b for b in np.flatnonzero(self.dyn)]
         solve = self._make_solver(Ared, None if G is None else G @ P, G, ub)
+        if self.refactor_every > 1:
+            self._frozen = (A, P, solve, step)
         u_full = None
         omega = {b: u_n[self._body_dofs(b)[3:]] for b in dyn_bodies}
         for g in range(max(1, self.gyro_iterations if dyn_bodies else 1)):

@@ -1,0 +1,292 @@
+"""SPH liquid: neighbour search, kernels, hydrostatics, boundaries and bad input (Warp CPU device)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from warpskin.errors import InputError, MeshError
+from warpskin.io.trimesh import TriMesh
+from warpskin.sph import (
+    DFSPHSolver, FluidParams, MeshBoundary, NeighborGrid, WCSPHSolver, box_mesh, seed_box, seed_mesh, sphere_mesh,
+)
+
+
+def cubic_w_ref(r, H):
+    """Cubic spline in support-radius form, written out independently (Monaghan 1992, 3-D)."""
+    h = H / 2.0
+    q = r / h  # q in [0, 2]
+    sigma = 1.0 / (math.pi * h**3)
+    w = np.where(q < 1.0, 1.0 - 1.5 * q**2 + 0.75 * q**3, np.where(q < 2.0, 0.25 * (2.0 - q) ** 3, 0.0))
+    return sigma * w
+
+
+def brute_pairs(q, p, radius, period=None):
+    d = q[:, None, :] - p[None, :, :]
+    if period is not None:
+        L = np.asarray(period, float)
+        per = L > 0
+        d[..., per] -= L[per] * np.round(d[..., per] / L[per])
+    r = np.linalg.norm(d, axis=2)
+    return r
+
+
+@pytest.mark.parametrize("period", [None, (0.06, 0.0, 0.05)])
+def test_hashgrid_neighbours_equal_brute_force(wp, period):
+    rng = np.random.default_rng(1)
+    if period is None:
+        pts = rng.uniform(-0.05, 0.03, (700, 3))  # mostly negative coordinates (warp#1256)
+    else:
+        pts = rng.uniform(0.0, 1.0, (700, 3)) * np.array([0.06, 0.08, 0.05]) - np.array([0.0, 0.04, 0.0])
+    qs = np.concatenate([pts[:200], rng.uniform(-0.06, 0.04, (100, 3))])
+    if period is not None:  # periodic queries must lie in the periodic box (the solver wraps positions)
+        qs[:, 0] = np.mod(qs[:, 0], 0.06)
+        qs[:, 2] = np.mod(qs[:, 2], 0.05)
+    radius = 0.011
+    P = wp.array(pts.astype(np.float32), dtype=wp.vec3)
+    Q = wp.array(qs.astype(np.float32), dtype=wp.vec3)
+    grid = NeighborGrid(P, radius, period=period)
+    grid.build()
+    offsets, ids = grid.lists(Q)
+    r = brute_pairs(qs.astype(np.float32).astype(np.float64), pts.astype(np.float32).astype(np.float64), radius, period)
+    checked = 0
+    for i in range(len(qs)):
+        got = set(ids[offsets[i]:offsets[i + 1]].tolist())
+        want = set(np.nonzero(r[i] < radius)[0].tolist())
+        ambiguous = set(np.nonzero(np.abs(r[i] - radius) < 1e-6)[0].tolist())  # float32 ties
+        assert got - ambiguous == want - ambiguous, f"query {i}"
+        assert len(got) == offsets[i + 1] - offsets[i], "duplicates in a neighbour list"
+        checked += len(want)
+    assert checked > 1000  # the test exercised many pairs
+
+
+def test_density_matches_float64_reference(wp):
+    """Warp summation density (fluid + periodic images) against a float64 NumPy sum of the cubic spline."""
+    rng = np.random.default_rng(2)
+    dx, L = 0.01, 0.06
+    x = seed_box((0, 0, 0), (L, L, L), dx) + rng.normal(0, 0.15 * dx, (216, 3))
+    x = np.mod(x, L)
+    p = FluidParams(dx=dx, gravity=(0, 0, 0))
+    s = WCSPHSolver(p, x, period=(L, L, L), domain_lo=(0, 0, 0))
+    xf = s.positions()
+    r = brute_pairs(xf, xf, p.H, (L, L, L))
+    ref = p.mass * cubic_w_ref(r, p.H).sum(1)
+    np.testing.assert_allclose(s.densities(), ref, rtol=2e-5)
+    # the particle mass makes a perfect lattice sit at the rest density
+    lat = seed_box((0, 0, 0), (L, L, L), dx)
+    s2 = WCSPHSolver(p, lat, period=(L, L, L), domain_lo=(0, 0, 0))
+    np.testing.assert_allclose(s2.densities(), p.rho0, rtol=1e-5)
+
+
+def test_hydrostatic_tank_pressure_and_rest(wp):
+    """Tank 0.1 × 0.1 × 0.05 m, water column D = 0.1 m: p = ρ g (H − y), no spurious motion."""
+    dx, D, W, Z, g = 0.01, 0.1, 0.1, 0.05, 9.81
+    p = FluidParams(dx=dx, viscosity=1.0, max_speed=math.sqrt(2 * g * D), gravity=(0, -g, 0))
+    x = seed_box((dx / 2, dx / 2, dx / 2), (W - dx / 2, D + dx / 2, Z - dx / 2), dx)
+    tank = box_mesh((0, 0, 0), (W, 1.5 * D, Z), spacing=dx)
+    wall = MeshBoundary(tank, spacing=dx, two_way=True)
+    s = WCSPHSolver(p, x, boundaries=[wall])
+    s.damping = 100.0  # settle the seeded lattice (gravity ramped in over 0.1 s) ...
+    for f in range(30):
+        s.gravity = (0.0, -g * min(1.0, (f + 1) / 10), 0.0)
+        s.advance(0.01)
+    s.damping = 0.0  # ... then let it go: nothing may start to move
+    x_free = s.positions()
+    yy = np.linspace(0.25 * D, 0.75 * D, 6)
+    probes = np.array([[px, y, pz] for y in yy for px in (0.035, 0.05, 0.065) for pz in (0.02, 0.03)])
+    pr, wall_force = [], []
+    for _ in range(5):
+        s.advance(0.01)
+        pr.append(s.probe_pressures(probes))
+        fv = s.wall_vertex_forces(wall)
+        assert fv.shape == tank.points.shape
+        wall_force.append(fv.sum(0))
+    # two-way coupling: the liquid at rest presses on the tank with its weight (momentum balance)
+    weight = np.array([0.0, -s.n * s.mass * g, 0.0])
+    f_wall = np.mean(wall_force, axis=0)
+    print("two-way: wall force", f_wall, "weight", weight)
+    assert np.abs(f_wall - weight).max() < 0.05 * abs(weight[1])
+    pr = np.mean(pr, axis=0).reshape(len(yy), -1).mean(1)
+    y = s.positions()[:, 1]
+    surface = y[y > y.max() - 0.5 * dx].mean() + 0.5 * dx  # free surface half a spacing above the top layer
+    ref = p.rho0 * g * (surface - yy)
+    err = np.abs(pr - ref) / (p.rho0 * g * D)
+    assert err.max() < 0.06, (pr, ref)
+    # no flow: the column as a whole stays put, and what moves is the slow re-packing of the seeded
+    # cubic lattice near the walls (measured ≈ 3 % of √(gD), a known WCSPH/Akinci artefact at 10
+    # particles per depth) — it neither grows nor carries any particle half a spacing in 0.05 s
+    disp = np.linalg.norm(s.positions() - x_free, axis=1)
+    u_net = np.sqrt((disp**2).mean()) / 0.05
+    print("hydrostatic: max probe error %.3f ρgD, rms net velocity %.4f m/s, max displacement %.3f dx"
+          % (err.max(), u_net, disp.max() / dx))
+    assert u_net < 0.05 * math.sqrt(g * D)
+    assert disp.max() < 0.5 * dx
+    assert np.linalg.norm(s.velocities().mean(0)) < 0.005 * math.sqrt(g * D)  # no bulk motion
+    assert s.count_leaks() == 0
+
+
+def test_seed_mesh_fills_closed_mesh(wp):
+    R, dx = 0.02, 0.004
+    sphere = sphere_mesh((0.01, -0.02, 0.0), R, subdivisions=3)
+    assert sphere.volume() > 0
+    x = seed_mesh(sphere, dx)
+    r = np.linalg.norm(x - np.array([0.01, -0.02, 0.0]), axis=1)
+    assert r.max() <= R - dx * 0.99
+    # the lattice points of the ball of radius R − dx: volume/dx³ within lattice-counting noise
+    expect = 4 / 3 * math.pi * (R - dx) ** 3 / dx**3
+    assert abs(len(x) - expect) < 0.1 * expect
+
+
+def test_bad_input_errors(wp):
+    dx = 0.01
+    box = box_mesh((0, 0, 0), (0.1, 0.1, 0.1), spacing=dx)
+    open_mesh = TriMesh(box.points, box.faces[:-2], name="lidless")
+    with pytest.raises(MeshError, match="lidless.*closed"):
+        MeshBoundary(open_mesh, spacing=dx)
+    with pytest.raises(MeshError, match="closed"):
+        seed_mesh(open_mesh, dx)
+    p = FluidParams(dx=dx)
+    x = seed_box((0.01, 0.01, 0.01), (0.09, 0.09, 0.09), dx)
+    x_out = np.concatenate([x, [[0.15, 0.05, 0.05]]])
+    with pytest.raises(InputError, match=r"outside boundary 'box'.*particle %d" % len(x)):
+        WCSPHSolver(p, x_out, boundaries=[MeshBoundary(box, spacing=dx)])
+    s = WCSPHSolver(p, x, boundaries=[MeshBoundary(box, spacing=dx)])
+    limit = p.dt_limit(0.0)
+    with pytest.raises(InputError, match="above the CFL limit"):
+        s.step(2.0 * limit)
+    s.step(0.9 * limit)  # below the limit it runs
+    wall = s.boundaries[0]
+    wall.set_target(box.points + [0.0, 0.0, 1e-3])  # the wall moving at 1 mm per sub-step ...
+    with pytest.raises(InputError, match="CFL limit.*fastest particle/wall"):  # ... enters the CFL limit
+        s.advance(0.9 * limit, substeps=1)
+    with pytest.raises(InputError, match="viscosity"):
+        FluidParams(dx=dx, viscosity=-1.0)
+    with pytest.raises(InputError, match="kernel"):
+        FluidParams(dx=dx, kernel="gauss")
+
+
+def test_bolus_in_squeezed_closed_mesh_does_not_leak(wp):
+    """A bolus in a closed box whose lid is pushed down to half the height and back (0.4 s) loses no
+    particle: checked with the mesh leak counter and, independently, against the analytic box."""
+    dx = 0.005
+    lo, hi = np.array([0.0, 0.0, 0.0]), np.array([0.05, 0.04, 0.03])
+    box = box_mesh(lo, hi, spacing=dx, name="mouth")
+    x0 = seed_box(lo + 0.5 * dx, np.array([hi[0], 0.45 * hi[1], hi[2]]) - 0.5 * dx, dx)
+    p = FluidParams(dx=dx, viscosity=0.05, max_speed=0.5, gravity=(0, -9.81, 0))
+    wall = MeshBoundary(box, spacing=dx)
+    s = WCSPHSolver(p, x0, boundaries=[wall])
+    n_frames, T = 20, 0.4
+    lowest = 1.0
+    for f in range(n_frames):
+        t = (f + 1) * T / n_frames
+        height = 1.0 - 0.5 * math.sin(math.pi * t / T)  # 1 → 0.5 → 1
+        target = box.points.copy()
+        target[:, 1] *= height
+        wall.set_target(target)
+        s.advance(T / n_frames)
+        lowest = min(lowest, height)
+        x = s.positions()
+        top = hi[1] * height
+        inside = (x[:, 0] > lo[0]) & (x[:, 0] < hi[0]) & (x[:, 1] > 0) & (x[:, 1] < top) & (x[:, 2] > lo[2]) & (x[:, 2] < hi[2])
+        assert inside.all(), f"frame {f}: {int((~inside).sum())} particles outside the box"
+        assert s.count_leaks() == 0, f"frame {f}"
+        if f == n_frames // 2 - 1:
+            assert x[:, 1].max() < 0.5 * hi[1] + 1e-9  # the bolus really was squeezed flat
+            # the boundary particles moved with the mesh (barycentric binding, NumPy reference)
+            xb = s.xb.numpy()[: wall.particle_count]
+            ref = np.einsum("kc,kcd->kd", wall.bary, target[box.faces[wall.face]])
+            np.testing.assert_allclose(xb, ref, atol=1e-6)
+    assert lowest == pytest.approx(0.5, abs=1e-9)
+    assert s.n == len(x0) and np.isfinite(s.positions()).all()
+
+
+def plates_mesh(Lx, Lz, L, dx):
+    """Two plates y = 0 and y = L over [0, Lx] × [0, Lz], normals out of the channel."""
+    nx, nz = int(round(Lx / dx)), int(round(Lz / dx))
+    gx, gz = np.linspace(0, Lx, nx + 1), np.linspace(0, Lz, nz + 1)
+    X, Zg = np.meshgrid(gx, gz, indexing="ij")
+    pts, faces = [], []
+    for k, (y, flip) in enumerate([(0.0, False), (L, True)]):
+        pts.append(np.stack([X.ravel(), np.full(X.size, y), Zg.ravel()], 1))
+        v = np.arange(X.size).reshape(nx + 1, nz + 1) + k * X.size
+        a, b, c, d = v[:-1, :-1], v[1:, :-1], v[:-1, 1:], v[1:, 1:]
+        f = np.concatenate([np.stack([a, b, d], -1).reshape(-1, 3), np.stack([a, d, c], -1).reshape(-1, 3)])
+        faces.append(f[:, [0, 2, 1]] if flip else f)
+    return TriMesh(np.concatenate(pts), np.concatenate(faces), name="plates")
+
+
+def poiseuille_series(y, t, F, nu, L, terms=50):
+    """Morris et al. 1997 eq. 21: start-up plane Poiseuille flow between no-slip plates 0 and L."""
+    u = F / (2 * nu) * y * (L - y)
+    for n in range(terms):
+        k = 2 * n + 1
+        u -= 4 * F * L**2 / (nu * math.pi**3 * k**3) * np.sin(k * math.pi * y / L) * math.exp(-(k**2) * math.pi**2 * nu * t / L**2)
+    return u
+
+
+def test_poiseuille_channel_flow_profile(wp):
+    """Plane Poiseuille flow (Morris 1997: ν = 1e-6 m²/s, L = 1 mm, F = 2e-4 m/s²), periodic in x, z:
+    the profile at t = 0.5 s (≈ steady) within 5 % of the analytic u_max = FL²/(8ν) = 25 µm/s."""
+    L, nu, F = 1e-3, 1e-6, 2e-4
+    dx = L / 20
+    Lx, Lz = 8 * dx, 5 * dx
+    p = FluidParams(dx=dx, rho0=1000.0, viscosity=nu * 1000.0, sound_speed=0.04, gravity=(F, 0, 0),
+                    clamp_pressure=False)
+    x0 = seed_box((0, 0.5 * dx, 0), (Lx, L - 0.5 * dx, Lz), dx)
+    wall = MeshBoundary(plates_mesh(Lx, Lz, L, dx), spacing=dx, require_closed=False, guard=False)
+    xb = wall.sample_positions()
+    wall.keep_samples((xb[:, 0] < Lx - 1e-9) & (xb[:, 2] < Lz - 1e-9))  # periodic duplicates
+    s = WCSPHSolver(p, x0, boundaries=[wall], period=(Lx, 0, Lz), domain_lo=(0, 0, 0))
+    s.advance(0.5)
+    x, v = s.positions(), s.velocities()
+    ref = poiseuille_series(x[:, 1], s.time, F, nu, L)
+    umax = F * L**2 / (8 * nu)
+    # layer averages (each layer of 40 particles) against the analytic profile at the layer height
+    ys = np.round(x0[:, 1] / dx).astype(int)
+    err = max(abs(v[ys == k, 0].mean() - ref[ys == k].mean()) for k in np.unique(ys)) / umax
+    print("poiseuille: max layer error %.3f u_max after %d sub-steps" % (err, s.step_count))
+    assert err < 0.05
+    assert np.abs(v[:, 1:]).max() < 0.05 * umax  # no cross-flow
+
+
+def test_dfsph_tank_is_incompressible(wp):
+    """DFSPH in the hydrostatic tank: mean density error ≤ 0.1 % (summation density of the
+    particles with a full neighbourhood) and pressure ρ g (H − y) within 5 % of ρgD."""
+    dx, D, W, Z, g = 0.01, 0.1, 0.1, 0.05, 9.81
+    p = FluidParams(dx=dx, viscosity=1.0, max_speed=math.sqrt(2 * g * D), gravity=(0, -g, 0))
+    x = seed_box((dx / 2, dx / 2, dx / 2), (W - dx / 2, D + dx / 2, Z - dx / 2), dx)
+    wall = MeshBoundary(box_mesh((0, 0, 0), (W, 1.5 * D, Z), spacing=dx), spacing=dx)
+    s = DFSPHSolver(p, x, boundaries=[wall])
+    for _ in range(30):
+        s.advance(0.01)
+    s.advance(0.005)
+    y = s.positions()[:, 1]
+    surface = y[y > y.max() - 0.5 * dx].mean() + 0.5 * dx
+    deep = y < surface - p.H - 0.5 * dx  # particles whose kernel support is inside the liquid
+    rho_err = np.abs(s.densities()[deep] - p.rho0).mean() / p.rho0
+    yy = np.linspace(0.25 * D, 0.75 * D, 6)
+    probes = np.array([[px, yv, pz] for yv in yy for px in (0.035, 0.05, 0.065) for pz in (0.02, 0.03)])
+    pr = s.probe_pressures(probes).reshape(len(yy), -1).mean(1)
+    perr = np.abs(pr - p.rho0 * g * (surface - yy)).max() / (p.rho0 * g * D)
+    print("dfsph: mean density error %.2e, max pressure error %.3f ρgD, iterations %s" % (rho_err, perr, s.last_iterations))
+    assert rho_err <= 1e-3
+    assert perr < 0.05
+    assert s.count_leaks() == 0
+
+
+def test_graph_captured_substeps_match_plain_stepping(wp):
+    """The captured sub-step sequence (used on CUDA; Warp ≥ 1.16 can also capture on the CPU with
+    static walls) gives bit-identical particles to plain launches."""
+    dx = 0.01
+    p = FluidParams(dx=dx, viscosity=1e-3, max_speed=1.0, xsph=0.1)
+    x = seed_box((dx / 2,) * 3, (0.06 - dx / 2, 0.05, 0.04 - dx / 2), dx)
+    box = box_mesh((0, 0, 0), (0.06, 0.08, 0.04), spacing=dx)
+    out = []
+    for use_graph in (False, True):
+        s = WCSPHSolver(p, x, boundaries=[MeshBoundary(box, spacing=dx)], use_graph=use_graph)
+        for _ in range(3):
+            s.advance(0.005)
+        assert s.use_graph == use_graph and s.graph_error is None
+        assert (len(s._graphs) > 0) == use_graph
+        out.append(s.positions())
+    np.testing.assert_array_equal(out[0], out[1])
