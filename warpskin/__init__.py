@@ -8,61 +8,87 @@ Conventions used everywhere in warpskin:
   origin, ω its angular velocity in world coordinates — linear first, then angular. A **wrench** is
   (f, τ) in the same order: force, and torque about the frame's origin, both in world coordinates.
 
-Importing warpskin does not import Warp or USD; they load on first use.
+Importing warpskin does not import Warp or USD; public names load on first use.
 """
 
 from .errors import InputError, MeshError, SimulationError, WarpskinError
-from .io.ansys import read_ansys
-from .io.artisynth import load_airway, load_tongue
-from .io.meshfiles import read_ply, read_stl, read_trimesh, read_volume_mesh
-from .io.memory import InMemoryRecorder
-from .io.tetgen import read_tetgen
-from .io.trimesh import TriMesh, read_obj
-from .io.usd import UsdRecorder, describe_usd
-from .io.volume import VolumeMesh
-from .recorder import Recorder
-from .runner import run_scene
-from .scene import Scene
-from .skinning import (
-    FemMaster,
-    Skin,
-    SkinMarkers,
-    SkinWeights,
-    compute_skin_weights,
-    embed_points,
-    make_skin_weights,
-)
 
 __version__ = "0.1.0"
 
-__all__ = [
-    "FemMaster",
-    "InMemoryRecorder",
-    "InputError",
-    "MeshError",
-    "Recorder",
-    "Scene",
-    "SimulationError",
-    "Skin",
-    "SkinMarkers",
-    "SkinWeights",
-    "TriMesh",
-    "UsdRecorder",
-    "VolumeMesh",
-    "WarpskinError",
-    "__version__",
-    "compute_skin_weights",
-    "describe_usd",
-    "embed_points",
-    "load_airway",
-    "load_tongue",
-    "make_skin_weights",
-    "read_ansys",
-    "read_obj",
-    "read_ply",
-    "read_stl",
-    "read_tetgen",
-    "read_trimesh",
-    "read_volume_mesh",
-    "run_scene",
-]
+# public names, imported on first use so that `import warpskin` stays light (no Warp, no USD)
+_LAZY = {
+    "AreaFunctionTracker": ".acoustics",
+    "Control": ".dynamics.model",
+    "CorotatedLinearMaterial": ".dynamics.materials",
+    "CoupledSolver": ".coupling",
+    "DFSPHSolver": ".sph",
+    "FemMaster": ".skinning",
+    "FluidParams": ".sph",
+    "ImplicitEulerSolver": ".dynamics.solver",
+    "InMemoryRecorder": ".io.memory",
+    "LinearMaterial": ".dynamics.materials",
+    "MeshBoundary": ".sph",
+    "Model": ".dynamics.model",
+    "ModelBuilder": ".dynamics.model",
+    "ModelSkin": ".coupling",
+    "MooneyRivlinMaterial": ".dynamics.materials",
+    "NeighborGrid": ".sph",
+    "NeoHookeanMaterial": ".dynamics.materials",
+    "Recorder": ".recorder",
+    "Scene": ".scene",
+    "Skin": ".skinning",
+    "SkinMarkers": ".skinning",
+    "SkinVoice": ".acoustics",
+    "SkinWeights": ".skinning",
+    "State": ".dynamics.model",
+    "TriMesh": ".io.trimesh",
+    "TubeParams": ".acoustics",
+    "TubeSynth": ".acoustics",
+    "TwoMassParams": ".acoustics",
+    "UsdRecorder": ".io.usd",
+    "VolumeMesh": ".io.volume",
+    "WCSPHSolver": ".sph",
+    "area_function": ".acoustics",
+    "body_collidable": ".coupling",
+    "compute_skin_weights": ".skinning",
+    "describe_usd": ".io.usd",
+    "embed_points": ".skinning",
+    "fem_collidable": ".coupling",
+    "load_airway": ".io.artisynth",
+    "load_tongue": ".io.artisynth",
+    "lpc_formants": ".acoustics",
+    "make_skin_weights": ".skinning",
+    "read_ansys": ".io.ansys",
+    "read_areas": ".acoustics",
+    "read_obj": ".io.trimesh",
+    "read_ply": ".io.meshfiles",
+    "read_stl": ".io.meshfiles",
+    "read_tetgen": ".io.tetgen",
+    "read_trimesh": ".io.meshfiles",
+    "read_volume_mesh": ".io.meshfiles",
+    "run_scene": ".runner",
+    "seed_box": ".sph",
+    "seed_mesh": ".sph",
+    "skin_collidable": ".coupling",
+    "synthesize": ".acoustics",
+    "tract_formants": ".acoustics",
+    "transfer_function": ".acoustics",
+    "write_areas": ".acoustics",
+    "write_wav": ".acoustics",
+}
+
+__all__ = sorted([*_LAZY, "InputError", "MeshError", "SimulationError", "WarpskinError", "__version__"])
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        import importlib
+
+        value = getattr(importlib.import_module(_LAZY[name], __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'warpskin' has no attribute {name!r}")
+
+
+def __dir__():
+    return __all__
