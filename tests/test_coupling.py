@@ -175,3 +175,24 @@ def test_ball_pressed_into_skin_pushes_fem_and_body(wp):
     p = total_momentum(model, st)
     assert np.allclose(p, impulse, rtol=1e-6, atol=1e-9 * np.abs(impulse).max())
     assert impulse[2] < 0
+
+
+def test_fem_block_rests_on_a_rigid_table(wp):
+    """FEM–rigid contact (like the tongue on the palate): a soft block settles on a fixed box."""
+    from warpskin.coupling import fem_collidable
+
+    b = ModelBuilder(gravity=(0.0, 0.0, -9.81))
+    table_mesh = box((0.2, 0.2, 0.02), (0.0, 0.0, -0.02))
+    table = b.add_body(kind="fixed", position=(0.0, 0.0, -0.02), name="table")
+    X, E = box_hex_mesh((2, 2, 2), (0.04, 0.04, 0.04), origin=(-0.02, -0.02, 0.0003))
+    fem = b.add_fem(X, E, NeoHookeanMaterial(mu=2e4, kappa=2e5), density=1000.0, rayleigh=(5.0, 0.01), name="block")
+    model = b.finalize("cpu", scalar="float64")
+    solver = CoupledSolver(model, contact_pairs=[(fem_collidable(model, fem), body_collidable(model, table, table_mesh))], margin=1e-3)
+    st, ctl = model.state(), model.control()
+    for _ in range(80):
+        solver.step(st, st, ctl, 0.005)
+    c = solver.last_contacts
+    weight = model.node_mass.sum() * 9.81
+    assert len(c["gap"]) == 9 and c["gap"].min() > -1e-3  # the 3x3 bottom nodes
+    assert abs(c["force"].sum(0)[2] - weight) < 0.01 * weight
+    assert np.abs(st.node_qd).max() < 5e-3
