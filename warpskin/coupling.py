@@ -48,6 +48,8 @@ class ModelSkin:
         bodies: model body indices that are frame masters (skin frame k = ``bodies[k]``).
         body_meshes: one :class:`TriMesh` per entry of ``bodies`` (world, initial pose), used for
             distance weights; required unless ``weights`` is given.
+        static_frames: rigid parts that are not in the model (fixed bones such as a maxilla): a list
+            of ``(pose (7,), mesh)``; they follow ``bodies`` in the skin's frame order and never move.
         fems: :class:`~warpskin.dynamics.model.FemHandle` objects whose nodes are point masters.
         weights: explicit :class:`~warpskin.skinning.SkinWeights` (frames = ``bodies`` order, points
             = model node indices); otherwise computed from distances with ``method``, ``sigma``,
@@ -56,12 +58,14 @@ class ModelSkin:
         name: key of this skin in controls and states.
     """
 
-    def __init__(self, model, mesh: TriMesh, *, bodies=(), body_meshes=None, fems=(), weights=None, method="inverse-square",
-                 sigma=None, max_influences=4, connection="element", blending="linear", name="skin"):
+    def __init__(self, model, mesh: TriMesh, *, bodies=(), body_meshes=None, fems=(), static_frames=(), weights=None,
+                 method="inverse-square", sigma=None, max_influences=4, connection="element", blending="linear", name="skin"):
         self.model = model
         self.name = name
         self.mesh = mesh
         self.bodies = [int(b) for b in bodies]
+        self.static_poses = np.array([Skin._check_poses(np.asarray(p, float).reshape(1, 7), "static frame")[0]
+                                      for p, _ in static_frames]).reshape(-1, 7)
         for b in self.bodies:
             if not (0 <= b < model.body_count):
                 raise InputError(f"skin {name!r}: unknown body {b} ({model.body_count} bodies)")
@@ -71,23 +75,30 @@ class ModelSkin:
             body_meshes = list(body_meshes or [])
             if len(body_meshes) != len(self.bodies):
                 raise InputError(f"skin {name!r}: {len(body_meshes)} body meshes for {len(self.bodies)} bodies")
+            body_meshes += [m for _, m in static_frames]
             masters = [FemMaster(model.node_rest, _fem_elements(model, f), 0, f.name) for f in fems]
             weights = compute_skin_weights(mesh.points, frame_meshes=body_meshes, fems=masters, num_points=model.node_count,
                                            method=method, sigma=sigma, max_influences=max_influences, connection=connection)
-        if weights.num_frames != len(self.bodies) or weights.num_points not in (0, model.node_count):
+        nfr = len(self.bodies) + len(self.static_poses)
+        if weights.num_frames != nfr or weights.num_points not in (0, model.node_count):
             raise InputError(f"skin {name!r}: weights have {weights.num_frames} frames and {weights.num_points} points; "
-                             f"expected {len(self.bodies)} frames and 0 or {model.node_count} points")
+                             f"expected {nfr} frames and 0 or {model.node_count} points")
         state = model.state()
-        T0 = state.body_q[self.bodies] if self.bodies else np.zeros((0, 7))
+        T0 = self._frame_poses(state.body_q)
         X = model.node_rest if weights.num_points else np.zeros((0, 3))
         self.skin = Skin(mesh.points, weights, frame_rest_poses=T0, point_rest_positions=X, faces=mesh.faces,
                          blending=blending, precision="float64")
         # skin master dof -> model dof
         n3 = 3 * model.node_count
-        fd = [n3 + 6 * b + np.arange(6) for b in self.bodies]
+        fd = [n3 + 6 * b + np.arange(6) for b in self.bodies] + [np.full(6, -1) for _ in self.static_poses]
         pd = [np.arange(3 * weights.num_points)]
-        self.dof_map = np.concatenate(fd + pd).astype(np.int64) if fd or weights.num_points else np.zeros(0, np.int64)
+        #: model dof of each skin master dof (-1: a static frame, no dof)
+        self.dof_map = np.concatenate(fd + pd).astype(np.int64)
         self.markers: SkinMarkers | None = None
+
+    def _frame_poses(self, body_q):
+        parts = [body_q[self.bodies]] if self.bodies else []
+        return np.concatenate(parts + [self.static_poses]) if parts else self.static_poses.copy()
 
     def add_markers(self, points):
         """Markers at the rest-skin points nearest to ``points`` (n, 3) m; forces in ``control.marker_forces``."""
@@ -96,8 +107,7 @@ class ModelSkin:
 
     def masters(self, x, body_q):
         """(frame poses (F, 7), points (P, 3)) of this skin's masters from node positions and body poses."""
-        T = body_q[self.bodies] if self.bodies else np.zeros((0, 7))
-        return T, (x if self.skin.num_points else np.zeros((0, 3)))
+        return self._frame_poses(body_q), (x if self.skin.num_points else np.zeros((0, 3)))
 
     def positions(self, x, body_q):
         T, X = self.masters(x, body_q)
@@ -108,14 +118,17 @@ class ModelSkin:
         T, X = self.masters(x, body_q)
         wr, pf = self.skin.scatter_forces(forces, T, X)
         out = np.zeros(ndof)
-        np.add.at(out, self.dof_map, np.concatenate([wr.ravel(), pf.ravel()]))
+        live = self.dof_map >= 0
+        np.add.at(out, self.dof_map[live], np.concatenate([wr.ravel(), pf.ravel()])[live])
         return out
 
     def jacobian(self, x, body_q, ndof, vertices=None):
         """Vertex velocity Jacobian in model dofs, sparse (3V, ndof) (or rows of ``vertices`` only)."""
         T, X = self.masters(x, body_q)
         G = self.skin.jacobian(T, X).tocoo()
-        J = sp.csr_matrix((G.data, (G.row, self.dof_map[G.col])), shape=(G.shape[0], ndof))
+        col = self.dof_map[G.col]
+        live = col >= 0
+        J = sp.csr_matrix((G.data[live], (G.row[live], col[live])), shape=(G.shape[0], ndof))
         if vertices is not None:
             rows = (3 * np.asarray(vertices)[:, None] + np.arange(3)).ravel()
             J = J[rows]
