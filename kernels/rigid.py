@@ -27,13 +27,19 @@ def spring_tension(
 def hill_muscle_tension(
     xa: wp.array(dtype=wp.vec3d), xb: wp.array(dtype=wp.vec3d), fmax: wp.array(dtype=wp.float64),
     lopt: wp.array(dtype=wp.float64), damping: wp.array(dtype=wp.float64), act: wp.array(dtype=wp.float64),
-    tension: wp.array(dtype=wp.float64), dtension: wp.array(dtype=wp.float64), cdamp: wp.array(dtype=wp.float64),
+    law: wp.array(dtype=wp.int32), tension: wp.array(dtype=wp.float64), dtension: wp.array(dtype=wp.float64), cdamp: wp.array(dtype=wp.float64),
 ):
     """Hill-type muscle: T = F_max (a f_L(l̃) + f_P(l̃)), l̃ = l / l_opt, with the Gaussian active
     force–length f_L = exp(−((l̃−1)/0.45)²) and the exponential passive f_P = (exp(4(l̃−1)/0.6) − 1)/(e⁴ − 1)
-    for l̃ > 1 (0 otherwise). Activation a clamped to [0, 1]."""
+    for l̃ > 1 (0 otherwise). Activation a clamped to [0, 1]. ``law`` 1: constant-force muscle
+    T = F_max a (ArtiSynth's ConstantAxialMuscle, no length dependence)."""
     i = wp.tid()
     l = wp.length(xb[i] - xa[i])
+    if law[i] == 1:
+        tension[i] = fmax[i] * wp.clamp(act[i], wp.float64(0.0), wp.float64(1.0))
+        dtension[i] = wp.float64(0.0)
+        cdamp[i] = damping[i]
+        return
     lt = l / lopt[i]
     a = wp.clamp(act[i], wp.float64(0.0), wp.float64(1.0))
     w = wp.float64(0.45)

@@ -92,7 +92,8 @@ class Model:
     attachments: dict
     springs: list
     muscles: list
-    stiffening: object = None  # optional callable(model, bundle_activation) -> None
+    muscle_exciter_gains: np.ndarray = None  # (n_muscles, n_exciters)
+    stiffening: object = None  # optional callable(model, bundle_activation, exciter_activation) -> None
 
     @property
     def node_count(self) -> int:
@@ -339,14 +340,16 @@ class ModelBuilder:
         return len(self._springs) - 1
 
     def add_muscle(self, a: _Point, b: _Point, *, max_force: float, optimal_length: float | None = None,
-                   damping: float = 0.0, name: str | None = None) -> int:
+                   damping: float = 0.0, law: str = "hill", name: str | None = None) -> int:
         """Hill-type point-to-point muscle: T = F_max (a f_L(l/l_opt) + f_P(l/l_opt)) + c l̇, with
         f_L = exp(−((l̃−1)/0.45)²), f_P = (exp(4(l̃−1)/0.6) − 1)/(e⁴ − 1) for l̃ > 1. Returns the index
-        into ``control.muscle_activation``."""
+        into ``control.muscle_activation``. ``law="constant"``: T = F_max a (ArtiSynth ConstantAxialMuscle)."""
         if max_force <= 0:
             raise InputError(f"muscle {name!r}: max_force must be > 0 N")
+        if law not in ("hill", "constant"):
+            raise InputError(f"muscle {name!r}: law must be 'hill' or 'constant', got {law!r}")
         self._muscles.append(dict(a=a, b=b, fmax=float(max_force), lopt=optimal_length, c=float(damping),
-                                  name=name or f"muscle{len(self._muscles)}"))
+                                  law=0 if law == "hill" else 1, name=name or f"muscle{len(self._muscles)}"))
         return len(self._muscles) - 1
 
     def add_bundle(self, fem: FemHandle, elements, directions, *, max_stress: float = 3.0e5,
@@ -367,14 +370,20 @@ class ModelBuilder:
                                   passive=tuple(float(v) for v in passive), name=name))
         return len(self._bundles) - 1
 
-    def add_exciter(self, name: str, bundles, gains=None) -> int:
-        """An exciter drives several bundles (indices) with gains (default 1) from one control value."""
+    def add_exciter(self, name: str, bundles=(), gains=None, *, muscles=(), muscle_gains=None) -> int:
+        """An exciter drives several bundles (indices) with gains (default 1), and optionally point
+        muscles (indices) with ``muscle_gains``, from one control value; net activations are clamped to [0, 1]."""
         bundles = [int(b) for b in bundles]
+        muscles = [int(k) for k in muscles]
+        for k in muscles:
+            if not 0 <= k < len(self._muscles):
+                raise InputError(f"exciter {name!r}: unknown muscle {k}")
+        mg = np.ones(len(muscles)) if muscle_gains is None else np.asarray(muscle_gains, dtype=np.float64)
         for b in bundles:
             if not 0 <= b < len(self._bundles):
                 raise InputError(f"exciter {name!r}: unknown bundle {b}")
         gains = np.ones(len(bundles)) if gains is None else np.asarray(gains, dtype=np.float64)
-        self._exciters.append(dict(name=name, bundles=bundles, gains=gains))
+        self._exciters.append(dict(name=name, bundles=bundles, gains=gains, muscles=muscles, muscle_gains=mg))
         return len(self._exciters) - 1
 
     # ---------------- finalize ----------------
@@ -427,9 +436,10 @@ class ModelBuilder:
                         lumped_nodes[np.unique(p["elements"])] = False
             dm = np.repeat(np.where(lumped_nodes, node_mass, 0.0), 3)
             consistent = (consistent + sp.diags(dm)).tocsr()
-        if n and np.any(node_mass <= 0):
-            bad = int(np.argmax(node_mass <= 0))
-            raise InputError(f"node {bad} belongs to no element (zero mass); remove it or attach it")
+        massless = np.flatnonzero(node_mass <= 0)
+        massless = [int(k) for k in massless if int(k) not in self._attach]
+        if massless:
+            raise InputError(f"node {massless[0]} belongs to no element (zero mass); remove it or attach it")
         # bundles: one fibre-only element set each
         fibre_sets, bnames = [], []
         for bd in self._bundles:
@@ -447,6 +457,9 @@ class ModelBuilder:
         for j, ex in enumerate(self._exciters):
             for b, g in zip(ex["bundles"], ex["gains"]):
                 gains[b, j] += g
+        mgains = np.zeros((len(self._muscles), len(self._exciters)))
+        for j, ex in enumerate(self._exciters):
+            np.add.at(mgains[:, j], np.asarray(ex["muscles"], dtype=np.int64), ex["muscle_gains"])
         # attachments: resolve bodies' local offsets and embedded natural coordinates
         attachments = {}
         for nd, spec in self._attach.items():
@@ -475,7 +488,8 @@ class ModelBuilder:
             node_alpha=np.concatenate(self._alpha) if self._alpha else np.zeros(0), consistent_mass=consistent,
             element_sets=sets, element_beta=betas, fems=list(self._fems), fibre_sets=fibre_sets, bundle_names=bnames,
             exciter_names=[e["name"] for e in self._exciters], exciter_gains=gains, bodies=list(self._bodies),
-            joints=self._resolve_joints(), attachments=attachments, springs=springs, muscles=muscles)
+            joints=self._resolve_joints(), attachments=attachments, springs=springs, muscles=muscles,
+            muscle_exciter_gains=mgains)
 
     def _point_world(self, p: _Point, nodes):
         if p.kind == "node":

@@ -44,10 +44,9 @@ class ImplicitEulerSolver:
             raise InputError("the CG solver does not handle joints (KKT systems are indefinite); use 'direct'")
         if refactor_every < 1:
             raise InputError("refactor_every must be >= 1")
-        if refactor_every > 1 and (model.joints or any(b.kind == "dynamic" for b in model.bodies)
-                                   or model.springs or model.muscles):
-            raise InputError("refactor_every > 1 (frozen system matrix) is only for FEM models without dynamic bodies,"
-                             " joints, springs or point muscles")
+        if refactor_every > 1 and (model.joints or any(b.kind == "dynamic" for b in model.bodies)):
+            raise InputError("refactor_every > 1 (frozen system matrix) is only for models without dynamic bodies"
+                             " or joints")
         self.refactor_every = int(refactor_every)
         self._frozen = None  # (A, P, solve, step) of the last factorisation
         self.model = model
@@ -110,11 +109,25 @@ class ImplicitEulerSolver:
         for b in range(m.body_count):
             d = self._body_dofs(b)
             add(np.repeat(d, 6), np.tile(d, 6), ("body", b))
-        self._line_elems = [("spring", i, s) for i, s in enumerate(m.springs)] + \
-                           [("muscle", i, s) for i, s in enumerate(m.muscles)]
-        for kind, i, s in self._line_elems:
-            d = np.concatenate([self._point_dofs(s["a"]), self._point_dofs(s["b"])])
-            add(np.repeat(d, len(d)), np.tile(d, len(d)), (kind, i))
+        for kind, items in (("spring", m.springs), ("muscle", m.muscles)):
+            if not items:
+                continue
+            rr, cc = [], []
+            for it in items:
+                d = np.concatenate([self._point_dofs(it["a"]), self._point_dofs(it["b"])])
+                rr.append(np.repeat(d, len(d)))
+                cc.append(np.tile(d, len(d)))
+            add(np.concatenate(rr), np.concatenate(cc), ("line", kind))
+        self._line_ends = {}
+        for kind, items in (("spring", m.springs), ("muscle", m.muscles)):
+            code = {"node": 0, "body": 1, "world": 2}
+            ka = np.array([code[it["a"].kind] for it in items], dtype=np.int64)
+            kb = np.array([code[it["b"].kind] for it in items], dtype=np.int64)
+            ia = np.array([it["a"].index for it in items], dtype=np.int64)
+            ib = np.array([it["b"].index for it in items], dtype=np.int64)
+            la = np.array([it["a"].local for it in items]).reshape(-1, 3)
+            lb = np.array([it["b"].local for it in items]).reshape(-1, 3)
+            self._line_ends[kind] = (ka, ia, la, kb, ib, lb)
         self._trip_rows = np.concatenate(rows) if rows else np.zeros(0, np.int64)
         self._trip_cols = np.concatenate(cols) if cols else np.zeros(0, np.int64)
         key = self._trip_rows * self.ndof + self._trip_cols
@@ -290,8 +303,22 @@ class ImplicitEulerSolver:
             return np.hstack([np.eye(3), -skew(r)])
         return np.zeros((3, 0))
 
+    def _ends(self, k, idx, local, x, bp, bq):
+        """World positions (n, 3) of line ends and their body offsets r (n, 3) (zero for nodes/world)."""
+        pos = np.where((k == 2)[:, None], local, 0.0)
+        node = k == 0
+        pos[node] = x[idx[node]]
+        r = np.zeros_like(pos)
+        body = np.flatnonzero(k == 1)
+        if len(body):
+            R = quat_to_matrix(bq[idx[body]])
+            r[body] = np.einsum("nij,nj->ni", R, local[body])
+            pos[body] = bp[idx[body]] + r[body]
+        return pos, r
+
     def _line_forces(self, x, bp, bq, control, f, h):
-        """Springs and muscles: adds forces to f; returns {group: (K values (h² part), D values (h part))}."""
+        """Springs and muscles (tension kernels in :mod:`warpskin.kernels.rigid`): adds the forces to f and
+        returns {("line", kind): (stiffness triplet values, damping triplet values)} in pattern order."""
         from ..kernels import rigid as kr
 
         m = self.model
@@ -300,38 +327,62 @@ class ImplicitEulerSolver:
         for kind, items in (("spring", m.springs), ("muscle", m.muscles)):
             if not items:
                 continue
-            ends = [(self._point_world(s["a"], x, bp, bq), self._point_world(s["b"], x, bp, bq)) for s in items]
-            xa = wp.array(np.array([e[0][0] for e in ends]), dtype=wp.vec3d, device="cpu")
-            xb = wp.array(np.array([e[1][0] for e in ends]), dtype=wp.vec3d, device="cpu")
+            ka, ia, la, kb, ib, lb = self._line_ends[kind]
+            pa, ra = self._ends(ka, ia, la, x, bp, bq)
+            pb, rb = self._ends(kb, ib, lb, x, bp, bq)
             n = len(items)
+            arr = lambda key: wp.array(np.array([float(s[key]) for s in items]), dtype=wp.float64, device="cpu")  # noqa
+            xa, xb = wp.array(pa, dtype=wp.vec3d, device="cpu"), wp.array(pb, dtype=wp.vec3d, device="cpu")
             T, dT, c = (wp.zeros(n, dtype=wp.float64, device="cpu") for _ in range(3))
             if kind == "spring":
-                arr = lambda k: wp.array(np.array([float(s[k]) for s in items]), dtype=wp.float64, device="cpu")  # noqa
                 wp.launch(kr.spring_tension, n, inputs=[xa, xb, arr("k"), arr("rest"), arr("c")], outputs=[T, dT, c],
                           device="cpu")
             else:
-                arr = lambda k: wp.array(np.array([float(s[k]) for s in items]), dtype=wp.float64, device="cpu")  # noqa
-                act = wp.array(np.asarray(control.muscle_activation, dtype=np.float64), dtype=wp.float64, device="cpu")
-                wp.launch(kr.hill_muscle_tension, n, inputs=[xa, xb, arr("fmax"), arr("lopt"), arr("c"), act],
+                act = np.asarray(control.muscle_activation, dtype=np.float64)
+                if m.muscle_exciter_gains is not None and len(m.exciter_names):
+                    act = act + m.muscle_exciter_gains @ np.asarray(control.exciter_activation, dtype=np.float64)
+                act = wp.array(np.clip(act, 0.0, 1.0), dtype=wp.float64, device="cpu")
+                law = wp.array(np.array([s.get("law", 0) for s in items], dtype=np.int32), dtype=wp.int32, device="cpu")
+                wp.launch(kr.hill_muscle_tension, n, inputs=[xa, xb, arr("fmax"), arr("lopt"), arr("c"), act, law],
                           outputs=[T, dT, c], device="cpu")
             T, dT, c = T.numpy(), dT.numpy(), c.numpy()
-            for i, (s, ((pa, ra), (pb, rb))) in enumerate(zip(items, ends)):
-                d = pb - pa
-                l = np.linalg.norm(d)
-                if not np.isfinite(l) or l == 0:
-                    raise SimulationError(f"{kind} {i}: zero or invalid length")
-                n_ = d / l
-                Ja = self._point_jac(s["a"], ra)
-                Jb = self._point_jac(s["b"], rb)
-                da, db = self._point_dofs(s["a"]), self._point_dofs(s["b"])
-                if len(da):
-                    f[da] += Ja.T @ (T[i] * n_)
-                if len(db):
-                    f[db] -= Jb.T @ (T[i] * n_)
-                nn = np.outer(n_, n_)
-                K3 = dT[i] * nn + max(T[i], 0.0) / l * (np.eye(3) - nn)
-                J = np.hstack([-Ja, Jb])  # relative velocity of b w.r.t. a, along the line
-                out[(kind, i)] = ((J.T @ K3 @ J).ravel(), (J.T @ (c[i] * nn) @ J).ravel())
+            d = pb - pa
+            l = np.linalg.norm(d, axis=1)
+            if np.any(~np.isfinite(l) | (l == 0)):
+                bad = int(np.flatnonzero(~np.isfinite(l) | (l == 0))[0])
+                raise SimulationError(f"{kind} {bad}: zero or invalid length")
+            nv = d / l[:, None]
+            fl = T[:, None] * nv  # force on end a (towards b)
+            nn = nv[:, :, None] * nv[:, None, :]
+            K3 = dT[:, None, None] * nn + (np.maximum(T, 0.0) / l)[:, None, None] * (np.eye(3) - nn)
+            D3 = c[:, None, None] * nn
+            simple = np.all(ka == 0) and np.all(kb == 0)  # node-to-node lines: vectorised blocks
+            for end, k_, i_ in (("a", ka, ia), ("b", kb, ib)):
+                sign = 1.0 if end == "a" else -1.0
+                nodes = np.flatnonzero(k_ == 0)
+                np.add.at(f, (3 * i_[nodes][:, None] + np.arange(3)), sign * fl[nodes])
+                for j in np.flatnonzero(k_ == 1):
+                    dofs = self._body_dofs(i_[j])
+                    r = (ra if end == "a" else rb)[j]
+                    f[dofs[:3]] += sign * fl[j]
+                    f[dofs[3:]] += sign * np.cross(r, fl[j])
+            if simple:
+                blocks = []
+                for M3 in (K3, D3):
+                    B = np.empty((n, 2, 3, 2, 3))
+                    B[:, 0, :, 0], B[:, 1, :, 1] = M3, M3
+                    B[:, 0, :, 1], B[:, 1, :, 0] = -M3, -M3
+                    blocks.append(B.reshape(n, 36).ravel())
+                out[("line", kind)] = tuple(blocks)
+            else:
+                kv, dv = [], []
+                for j, s_ in enumerate(items):
+                    Ja = self._point_jac(s_["a"], ra[j])
+                    Jb = self._point_jac(s_["b"], rb[j])
+                    J = np.hstack([-Ja, Jb])
+                    kv.append((J.T @ K3[j] @ J).ravel())
+                    dv.append((J.T @ D3[j] @ J).ravel())
+                out[("line", kind)] = (np.concatenate(kv), np.concatenate(dv))
         return out
 
     # ------------------------------------------------------------------ joints
@@ -486,8 +537,8 @@ class ImplicitEulerSolver:
             act = np.clip(act, 0.0, 1.0)
             for fs, a in zip(m.fibre_sets, act):
                 fs.act.fill_(float(a))
-            if m.stiffening is not None:
-                m.stiffening(m, act)
+        if m.stiffening is not None:
+            m.stiffening(m, control)
         u_n = np.concatenate([s_in.node_qd.ravel(), s_in.body_qd.ravel()])
         u = np.zeros(self.ndof)
         u_prev = u
@@ -543,6 +594,7 @@ class ImplicitEulerSolver:
             A, P, solve, _ = self._frozen
             fb = np.zeros(self.ndof)
             fb[: self.n3] = f + (np.repeat(m.node_mass, 3).reshape(-1, 3) * m.gravity).ravel()
+            self._line_forces(x, bp, bq, control, fb, h)
             if m.consistent_mass is not None:
                 Mu = m.consistent_mass @ u_n[: self.n3]
             else:
