@@ -93,7 +93,9 @@ class Model:
     springs: list
     muscles: list
     muscle_exciter_gains: np.ndarray = None  # (n_muscles, n_exciters)
-    stiffening: object = None  # optional callable(model, bundle_activation, exciter_activation) -> None
+    #: optional callable(model, control) -> bool, run before each step; True when it changed the element
+    #: materials (the solver then refactorises a frozen matrix)
+    stiffening: object = None
 
     @property
     def node_count(self) -> int:

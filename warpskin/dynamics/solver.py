@@ -537,8 +537,8 @@ class ImplicitEulerSolver:
             act = np.clip(act, 0.0, 1.0)
             for fs, a in zip(m.fibre_sets, act):
                 fs.act.fill_(float(a))
-        if m.stiffening is not None:
-            m.stiffening(m, control)
+        if m.stiffening is not None and m.stiffening(m, control):
+            self._frozen = None  # material changed: refactorise
         u_n = np.concatenate([s_in.node_qd.ravel(), s_in.body_qd.ravel()])
         u = np.zeros(self.ndof)
         u_prev = u

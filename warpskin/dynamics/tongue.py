@@ -1,0 +1,100 @@
+"""The ArtiSynth hex tongue (HexTongueDemo / StaticJawHyoidTongue) as a warpskin dynamics model.
+
+``build_tongue(data)`` takes the data folder (or an already parsed :class:`warpskin.io.artisynth.Tongue`)
+and builds, in SI units:
+
+* 948 nodes (946 mesh nodes + 2 styloid nodes) at the rest posture, 740 trilinear hexes, Mooney–Rivlin
+  C10 = 1037 Pa, C20 = 486 Pa, κ = 10 370 Pa (penalty κ/2 (J−1)², not ArtiSynth's hard
+  incompressibility), ρ = 1040 kg/m³, Rayleigh α = 40 1/s, β = 0.03 s, gravity −z;
+* jaw (59) and hyoid (56) attached nodes and the 2 styloid nodes fixed (the airway demo makes the jaw
+  and hyoid non-dynamic);
+* the 21 bundles as line muscles (``HexLineMuscles``): every fibre segment is a constant-force axial
+  muscle T = F_max · a between two nodes, F_max distributed from ``MuscleMaxForce.txt`` by
+  :func:`warpskin.io.artisynth.segment_max_forces`;
+* the exciters (11 bilateral + the ``.art`` files): ``control.exciter_activation[model.exciter("GGP")]``;
+* activation stiffening: each element's C10, C20, κ × (1 + 9 a), a = clamped sum of the net bundle
+  excitations of the bundles listing the element.
+
+Axes are ArtiSynth's: +x posterior (so anterior motion is −x), +z superior, y lateral.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from .materials import MooneyRivlinMaterial
+from .model import Model, ModelBuilder
+
+
+@dataclass
+class TongueModel:
+    """What :func:`build_tongue` returns: the dynamics ``model``, the parsed ``tongue`` data, the fixed
+    nodes, and ``segment_offsets`` (n_bundles + 1,) giving each bundle's range of point muscles."""
+
+    model: Model
+    tongue: object
+    fixed_nodes: np.ndarray
+    segment_offsets: np.ndarray
+
+
+def build_tongue(data, *, device="cpu", scalar: str = "float32", gravity=(0.0, 0.0, -9.81),
+                 stiffening: bool = True, exciter_files: bool = True) -> TongueModel:
+    """Build the tongue model from the airway data folder ``data`` (path) or a parsed ``Tongue``."""
+    from ..io import artisynth as art
+
+    tongue = art.load_tongue(data, exciter_files=exciter_files) if isinstance(data, (str, os.PathLike)) else data
+    mat = tongue.material
+    b = ModelBuilder(gravity=gravity)
+    fem = b.add_fem(tongue.rest_points, tongue.hexes,
+                    MooneyRivlinMaterial(C10=mat.c10, C01=mat.c01, C20=mat.c20, C11=mat.c11, C02=mat.c02,
+                                         kappa=mat.kappa),
+                    density=mat.density, rayleigh=(mat.rayleigh_alpha, mat.rayleigh_beta), name="tongue")
+    fixed = np.unique(np.concatenate([tongue.jaw_nodes, tongue.hyoid_nodes, tongue.styloid_nodes])).astype(np.int64)
+    b.fix_nodes(fem.nodes(fixed))
+    forces, _ = art.segment_max_forces(tongue)
+    offsets = [0]
+    for bundle, fseg in zip(tongue.bundles, forces):
+        for (n0, n1), fmax in zip(bundle.segments, fseg):
+            b.add_muscle(b.point("node", int(fem.nodes([n0])[0])), b.point("node", int(fem.nodes([n1])[0])),
+                         max_force=float(fmax), law="constant", name=f"{bundle.name}/{n0}-{n1}")
+        offsets.append(offsets[-1] + len(bundle.segments))
+    mats = art.exciter_matrices(tongue)
+    for j, ex in enumerate(tongue.exciters):
+        col = mats["fibre"][:, j]
+        nz = np.flatnonzero(col)
+        b.add_exciter(ex.name, muscles=nz, muscle_gains=col[nz])
+    model = b.finalize(device, scalar=scalar)
+    if stiffening:
+        model.stiffening = _Stiffener(model, tongue, mats["bundle"], mat.stiffening_gain)
+    return TongueModel(model, tongue, fixed, np.asarray(offsets))
+
+
+class _Stiffener:
+    """ArtiSynth's FemMuscleStiffener: C10, C20, κ of each element × (1 + gain · a_e)."""
+
+    def __init__(self, model, tongue, bundle_gains, gain):
+        self.es = model.element_sets[0]
+        self.base = self.es.mat_np.copy()
+        inc = np.zeros((len(tongue.hexes), len(tongue.bundles)))
+        for i, bd in enumerate(tongue.bundles):
+            inc[bd.elements, i] = 1.0
+        self.incidence, self.bundle_gains, self.gain = inc, bundle_gains, float(gain)
+        self.last = None
+
+    def __call__(self, model, control):
+        u = np.asarray(control.exciter_activation, dtype=np.float64)
+        net_bundle = np.clip(self.bundle_gains @ u, 0.0, 1.0)
+        a = np.clip(self.incidence @ net_bundle, 0.0, 1.0)
+        if self.last is not None and np.array_equal(a, self.last):
+            return False
+        self.last = a
+        rows = self.base.copy()
+        s = 1.0 + self.gain * a
+        rows[:, 1] *= s  # C10
+        rows[:, 3] *= s  # C20
+        rows[:, 6] *= s  # kappa
+        self.es.set_material_rows(rows)
+        return True
