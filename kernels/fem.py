@@ -220,14 +220,27 @@ def _make_element_kernels(S, nn, nq):
             for a in range(nn):
                 f_elem[e * nn + a] -= w * (P * grad[g0 + a])
             if want_k != 0:
+                # tangent along the 9 basis directions e_k ⊗ e_L, then dP(e_k ⊗ g_b) = Σ_L g_b[L] D_kL
+                e0 = vec3(S(1.0), S(0.0), S(0.0))
+                e1 = vec3(S(0.0), S(1.0), S(0.0))
+                e2 = vec3(S(0.0), S(0.0), S(1.0))
+                D00 = dstress(F, R, wp.outer(e0, e0), kind, p0, p1, p2, p3, p4, p5)
+                D01 = dstress(F, R, wp.outer(e0, e1), kind, p0, p1, p2, p3, p4, p5)
+                D02 = dstress(F, R, wp.outer(e0, e2), kind, p0, p1, p2, p3, p4, p5)
+                D10 = dstress(F, R, wp.outer(e1, e0), kind, p0, p1, p2, p3, p4, p5)
+                D11 = dstress(F, R, wp.outer(e1, e1), kind, p0, p1, p2, p3, p4, p5)
+                D12 = dstress(F, R, wp.outer(e1, e2), kind, p0, p1, p2, p3, p4, p5)
+                D20 = dstress(F, R, wp.outer(e2, e0), kind, p0, p1, p2, p3, p4, p5)
+                D21 = dstress(F, R, wp.outer(e2, e1), kind, p0, p1, p2, p3, p4, p5)
+                D22 = dstress(F, R, wp.outer(e2, e2), kind, p0, p1, p2, p3, p4, p5)
                 for b in range(nn):
-                    gb = grad[g0 + b]
-                    for k in range(3):
-                        ek = vec3()
-                        ek[k] = S(1.0)
-                        dP = dstress(F, R, wp.outer(ek, gb), kind, p0, p1, p2, p3, p4, p5)
-                        for a in range(nn):
-                            k_elem[(e * nn + a) * nn + b] += wp.outer(w * (dP * grad[g0 + a]), ek)
+                    gb = w * grad[g0 + b]
+                    dP0 = gb[0] * D00 + gb[1] * D01 + gb[2] * D02
+                    dP1 = gb[0] * D10 + gb[1] * D11 + gb[2] * D12
+                    dP2 = gb[0] * D20 + gb[1] * D21 + gb[2] * D22
+                    for a in range(nn):
+                        ga = grad[g0 + a]
+                        k_elem[(e * nn + a) * nn + b] += wp.matrix_from_cols(dP0 * ga, dP1 * ga, dP2 * ga)
         jmin[e] = jm
 
     @wp.kernel
