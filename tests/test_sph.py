@@ -290,3 +290,25 @@ def test_graph_captured_substeps_match_plain_stepping(wp):
         assert (len(s._graphs) > 0) == use_graph
         out.append(s.positions())
     np.testing.assert_array_equal(out[0], out[1])
+
+
+def test_liquid_flows_around_an_obstacle_mesh(wp):
+    """A column falls onto a closed sphere (an obstacle, liquid outside) in a closed tank: no particle
+    ever enters the sphere (analytic check) or leaves the tank; a particle seeded in it is refused."""
+    dx = 0.005
+    tank = box_mesh((0, 0, 0), (0.06, 0.1, 0.04), spacing=dx)
+    c, R = np.array([0.03, 0.025, 0.02]), 0.012
+    ball = sphere_mesh(c, R, subdivisions=3, name="ball")
+    x0 = seed_box((0.0125, 0.05, 0.0075), (0.0475, 0.08, 0.0325), dx)
+    p = FluidParams(dx=dx, viscosity=1e-3, max_speed=1.5, gravity=(0, -9.81, 0), xsph=0.1)
+    walls = [MeshBoundary(tank, spacing=dx), MeshBoundary(ball, spacing=0.75 * dx, container=False, no_slip=False)]
+    with pytest.raises(InputError, match="inside boundary 'ball'"):
+        WCSPHSolver(p, np.concatenate([x0, [c]]), boundaries=[MeshBoundary(tank, spacing=dx),
+                                                               MeshBoundary(ball, spacing=dx, container=False)])
+    s = WCSPHSolver(p, x0, boundaries=walls)
+    for f in range(12):
+        s.advance(0.01)
+        r = np.linalg.norm(s.positions() - c, axis=1)
+        assert r.min() > R, f"frame {f}: a particle is {R - r.min():.2e} m inside the ball"
+        assert s.count_leaks() == 0
+    assert s.positions()[:, 1].min() < c[1]  # the liquid got past the ball's equator

@@ -11,11 +11,12 @@ def update_boundary_particles(wp, b, xb, vb):
               inputs=[b.d_points, b.d_vel, b.d_faces, b.d_face, b.d_bary, b.offset], outputs=[xb, vb], device=b.device)
 
 
-def interpolate_mesh(wp, b, fractions, k: int, duration: float):
+def interpolate_mesh(wp, b, fractions, k: int, duration: float, refit: bool = True):
     """Mesh of boundary ``b`` at fraction fractions[k] of its move over ``duration`` s; refits its BVH."""
     wp.launch(K.interpolate_points, dim=len(b._points),
               inputs=[b.d_begin, b.d_end, fractions, k, 1.0 / duration], outputs=[b.d_points, b.d_vel], device=b.device)
-    b.wmesh.refit()
+    if refit:
+        b.wmesh.refit()
 
 
 def boundary_volumes(wp, s, p):

@@ -93,6 +93,8 @@ class WCSPHSolver:
         # boundary particles of all walls in one array
         offset = 0
         for b in self.boundaries:
+            if hasattr(b, "offset"):
+                raise InputError(f"WCSPHSolver: boundary {b.name!r} already belongs to another solver; make a new MeshBoundary")
             b._allocate(wp, dev, offset)
             offset += b.particle_count
         self.nb = offset
@@ -110,6 +112,7 @@ class WCSPHSolver:
         self._bad = wp.zeros(1, dtype=wp.int32, device=dev)
         self._graphs = {}
         self._fractions_by_n = {}
+        self._zero_fraction = wp.zeros(1, dtype=float, device=dev)
         #: why graph capture was given up (None while it works or is not used)
         self.graph_error = None
         self.use_graph = self.device.is_cuda if use_graph is None else bool(use_graph)
@@ -244,6 +247,9 @@ class WCSPHSolver:
             if mv:
                 wp.copy(b.d_begin, b.d_points)
                 b.d_end.assign(b._target.astype(np.float32))
+                # the wall velocity holds from the first sub-step on (positions unchanged at s = 0)
+                T.interpolate_mesh(wp, b, self._zero_fraction, 0, duration, refit=False)
+                T.update_boundary_particles(wp, b, self.xb, self.vb)
 
     def _substeps(self, duration, n, moving):
         wp = self.wp
