@@ -255,11 +255,14 @@ def test_dfsph_tank_is_incompressible(wp):
     dx, D, W, Z, g = 0.01, 0.1, 0.1, 0.05, 9.81
     p = FluidParams(dx=dx, viscosity=1.0, max_speed=math.sqrt(2 * g * D), gravity=(0, -g, 0))
     x = seed_box((dx / 2, dx / 2, dx / 2), (W - dx / 2, D + dx / 2, Z - dx / 2), dx)
-    wall = MeshBoundary(box_mesh((0, 0, 0), (W, 1.5 * D, Z), spacing=dx), spacing=dx)
+    wall = MeshBoundary(box_mesh((0, 0, 0), (W, 1.5 * D, Z), spacing=dx), spacing=dx, two_way=True)
     s = DFSPHSolver(p, x, boundaries=[wall])
     for _ in range(30):
         s.advance(0.01)
     s.advance(0.005)
+    f_wall = s.wall_vertex_forces(wall).sum(0)  # the liquid's weight, as in the WCSPH tank
+    weight = s.n * s.mass * g
+    assert abs(f_wall[1] + weight) < 0.05 * weight and np.abs(f_wall[[0, 2]]).max() < 0.01 * weight
     y = s.positions()[:, 1]
     surface = y[y > y.max() - 0.5 * dx].mean() + 0.5 * dx
     deep = y < surface - p.H - 0.5 * dx  # particles whose kernel support is inside the liquid
@@ -268,7 +271,8 @@ def test_dfsph_tank_is_incompressible(wp):
     probes = np.array([[px, yv, pz] for yv in yy for px in (0.035, 0.05, 0.065) for pz in (0.02, 0.03)])
     pr = s.probe_pressures(probes).reshape(len(yy), -1).mean(1)
     perr = np.abs(pr - p.rho0 * g * (surface - yy)).max() / (p.rho0 * g * D)
-    print("dfsph: mean density error %.2e, max pressure error %.3f ρgD, iterations %s" % (rho_err, perr, s.last_iterations))
+    print("dfsph: mean density error %.2e, max pressure error %.3f ρgD, iterations %s, wall force %.4f N vs weight %.4f N"
+          % (rho_err, perr, s.last_iterations, -f_wall[1], weight))
     assert rho_err <= 1e-3
     assert perr < 0.05
     assert s.count_leaks() == 0

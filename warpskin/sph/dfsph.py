@@ -7,7 +7,8 @@ viscosity and gravity; a constant-density projection (until the mean predicted c
 (ρ* − ρ0)/ρ0 is below ``density_tolerance``); x += dt v; walls moved and guarded. Both projections
 read their convergence on the host, so this solver does not use CUDA graphs. The time step is
 limited by 0.2·dx/U instead of the speed of sound; the pressure output is ρ_i Σ κ_i over the
-constant-density iterations (Pa).
+constant-density iterations (Pa). Two-way wall forces count the constant-density projection and
+viscosity (not the divergence-free projection, which vanishes for a liquid at rest).
 """
 
 from __future__ import annotations
@@ -83,6 +84,7 @@ class DFSPHSolver(WCSPHSolver):
         wp = self.wp
         p = self.params
         g = wp.vec3(*self.gravity)
+        two_way = [b for b in self.boundaries if b.two_way]
         for k in range(n):
             self.fgrid.build()
             T.density(wp, self, p)
@@ -96,6 +98,11 @@ class DFSPHSolver(WCSPHSolver):
             it_rho, err = self._project(0, self.density_tolerance)
             # pressure (Pa) of the constant-density projection, p_i = ρ_i Σ_iterations κ_i, for output
             self.p.assign(self.kappa_sum.numpy() * self.rho.numpy())
+            if two_way:
+                # the walls' share of that projection (ψ_b κ_i/ρ_i ∇W_ib = ψ_b p_i/ρ_i² ∇W_ib) and viscosity
+                T.wall_forces(wp, self, p)
+                for b in two_way:
+                    T.scatter_wall_forces(wp, self, b)
             v_adv = T.advection_velocity(wp, self, p)
             T.drift(wp, self, v_adv)
             self._walls_to(k, duration, moving)
