@@ -155,6 +155,8 @@ G_R2C = 18
 G_RHO = 19
 G_MU = 20
 G_NSUB = 21
+G_COUPLING = 22  # factor on the tract pressure the glottis sees (1: SI; 1/(ρc): JASS's unit slip)
+N_GLOTTIS = 24
 
 # glottis state columns: x1, x2, v1, v2, Ug
 S_X1 = 0
@@ -174,12 +176,12 @@ def _spring(x: float, k: float, eta: float):
     return k * (x + eta * x * x * x)
 
 
-vec22 = wp.types.vector(length=22, dtype=wp.float32)
+vec24 = wp.types.vector(length=24, dtype=wp.float32)
 vec5 = wp.types.vector(length=5, dtype=wp.float32)
 
 
 @wp.func
-def two_mass_substep(gp: vec22, gs: vec5, p1: float, a1: float, dt: float):
+def two_mass_substep(gp: vec24, gs: vec5, p1: float, a1: float, dt: float):
     """One sub-step of the Ishizaka–Flanagan two-mass model: new state (x1, x2, v1, v2, Ug) (vec5).
 
     gp: parameter row (G_* columns, Q applied); p1: acoustic pressure at the tract inlet (Pa);
@@ -372,7 +374,7 @@ def tube_run_buffer(
     area1: wp.array2d(dtype=float),
     length: wp.array(dtype=float),
     tp: wp.array2d(dtype=float),
-    gp: wp.array(dtype=vec22),
+    gp: wp.array(dtype=vec24),
     source: wp.array2d(dtype=float),
     n_samples: int,
     substeps: int,
@@ -390,7 +392,7 @@ def tube_run_buffer(
 
     area0/area1 (V, M) m²: cell areas at the buffer's start and end, linear in time between; the
     coefficients they give are recomputed every ``chunk`` samples and interpolated linearly within
-    a chunk (pass chunk = n_samples for static areas); length (V,) m; tp (V, 10) tube and gp (V, 22) glottis
+    a chunk (pass chunk = n_samples for static areas); length (V,) m; tp (V, 10) tube and gp (V,) vec24 glottis
     parameters (column constants above); source (V, n) m³/s: inlet volume velocity per sample, used
     when gp[v, G_ON] == 0; coef (V·M,) vec10 scratch. State (updated): cells (V·M,) vec4 per cell
     (pressure Pa, volume velocity m³/s of the face to its right, wall velocity m/s, wall
@@ -439,7 +441,7 @@ def tube_run_buffer(
             if glottis_on:
                 c0 = coef[base]
                 a_in = k1 / (c0[C_KAPPA] + fa * c0[C_KAPPA + 1])
-                p_in = cells[base][0]
+                p_in = gpar[G_COUPLING] * cells[base][0]
                 for j in range(nsub_g):
                     gst = two_mass_substep(gpar, gst, p_in, a_in, dtg)
                 ug = gst[S_UG]

@@ -221,3 +221,16 @@ def test_skin_voice_follows_a_deforming_tube(wp):
         np.testing.assert_allclose(voice.area_function.areas, ngon_area(16, 0.01 * s, 0.01 * s), rtol=1e-4)
     audio = np.concatenate(out)
     assert audio.shape == (6 * 441,) and np.isfinite(audio).all() and audio.std() > 0
+
+
+def test_centre_outside_every_contour_uses_the_nearest(wp):
+    n = 24
+    pa, fa = straight_tube(0.1, 0.005, 0.005, n=n)
+    pb, fb = straight_tube(0.1, 0.008, 0.008, n=n)
+    pa[:, 0] -= 0.02  # two separate tubes; the centreline runs between them, nearer the small one
+    pb[:, 0] += 0.03
+    pts, faces = np.concatenate([pa, pb]), np.concatenate([fa, fb + len(pa)])
+    line = np.array([[0, 0, 0.02], [0, 0, 0.08]])
+    af = area_function(pts, faces, line, n_planes=3)
+    assert [r.status for r in af.regions] == ["nearest"] * 3
+    np.testing.assert_allclose(af.areas, ngon_area(n, 0.005, 0.005), rtol=1e-5)

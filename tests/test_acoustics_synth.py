@@ -137,3 +137,15 @@ def test_wav_round_trip_atomic(tmp_path):
     with pytest.raises(InputError, match="NaN"):
         write_wav(tmp_path / "bad.wav", [0.0, np.nan], FS)
     assert not (tmp_path / "bad.wav").exists()
+
+
+def test_source_tract_interaction_and_jass_emulation(wp):
+    # the glottis sees the tract's pressure in Pa: a narrow tract loads it and lowers the mean glottal
+    # flow; with JASS's unit slip (pressure divided by ρc ≈ 400) that loading nearly vanishes
+    def mean_flow(area, coupling):
+        syn = TubeSynth(None, 0.175, glottis=TwoMassParams(pressure_coupling=coupling), areas=np.full(20, area))
+        return syn.run(int(0.2 * FS)).glottal_flow[0][int(0.1 * FS) :].mean()
+
+    si = 1 - mean_flow(1e-4, 1.0) / mean_flow(6e-4, 1.0)
+    jass = abs(1 - mean_flow(1e-4, 1 / 400) / mean_flow(6e-4, 1 / 400))
+    assert si > 0.1 and jass < 0.05, (si, jass)

@@ -15,7 +15,7 @@ import numpy as np
 
 from ..errors import InputError
 
-N_GLOTTIS_COLUMNS = 22
+N_GLOTTIS_COLUMNS = 24
 
 
 @dataclass(frozen=True)
@@ -42,7 +42,10 @@ class TwoMassParams:
     zeta2_contact: float = 1.9
     rho: float = 1.14
     mu: float = 1.86e-5
-    substeps: int = 4
+    substeps: int = 4  # glottis steps per audio sample
+    #: factor on the tract inlet pressure fed back to the glottis: 1 (consistent SI, the default);
+    #: 1/(ρc) ≈ 0.0025 emulates JASS, which subtracts a pressure in units of ρc from Pa
+    pressure_coupling: float = 1.0
 
     def __post_init__(self):
         for name in ("q", "length", "m1", "m2", "d1", "d2", "k1", "k2", "rho", "mu"):
@@ -54,7 +57,7 @@ class TwoMassParams:
             raise InputError(f"TwoMassParams.substeps must be >= 1, got {self.substeps}")
 
     def row(self, enabled: bool = True) -> np.ndarray:
-        """The kernel's parameter row (22,) float32 with Q applied (column order of kernels.acoustics G_*):
+        """The kernel's parameter row (24,) float32 with Q applied (column order of kernels.acoustics G_*):
         inverse masses and damping coefficients r = 2ζ√(mk) are precomputed."""
         q = self.q
         k1, k2 = self.k1 * q, self.k2 * q
@@ -84,6 +87,8 @@ class TwoMassParams:
                 self.rho,
                 self.mu,
                 float(self.substeps),
+                self.pressure_coupling,
+                0.0,
             ],
             dtype=np.float32,
         )

@@ -117,7 +117,7 @@ class TubeSynth:
         if not length > 0:
             raise InputError(f"tract length must be > 0 m, got {length}")
         self.wp = wp = init_warp()
-        from warpskin.kernels.acoustics import vec5, vec10, vec22
+        from warpskin.kernels.acoustics import vec5, vec10, vec24
         self.device = resolve_device(device)
         self.n_cells = int(n_cells)
         self.voices = int(voices)
@@ -133,7 +133,7 @@ class TubeSynth:
         self._length = wp.array(np.full(v, self.length, np.float32), dtype=float, device=d)
         self._tp = wp.array(np.tile(tube_row(params), (v, 1)), dtype=float, device=d)
         grow = glottis.row(True) if glottis is not None else TwoMassParams().row(False)
-        self._gp = wp.array(np.tile(grow, (v, 1)), dtype=vec22, device=d)
+        self._gp = wp.array(np.tile(grow, (v, 1)), dtype=vec24, device=d)
         self._a0 = wp.zeros((v, m), dtype=float, device=d)
         self._a1 = wp.zeros((v, m), dtype=float, device=d)
         self._cells = wp.zeros(v * m, dtype=wp.vec4, device=d)  # (p, U right face, wall v, wall y)
