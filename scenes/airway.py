@@ -1,0 +1,121 @@
+"""The ArtiSynth upper airway: the muscle-driven FEM tongue moves the airway skin (skinned to the tongue
+nodes and the fixed jaw and maxilla); the skin's cross-sections drive the speech synthesizer.
+
+Needs the ArtiSynth airway data folder (``--set data=PATH``, or ``$WARPSKIN_AIRWAY_DATA``, or
+``../shared/data/artisynth-airway`` from the working folder); it is never bundled with warpskin.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from warpskin.errors import InputError
+from warpskin.scene import Scene
+
+
+def find_airway_data(path: str = "") -> Path:
+    """The airway data folder from ``path``, ``$WARPSKIN_AIRWAY_DATA`` or ``../shared/data/artisynth-airway``."""
+    candidates = [path] if path else [os.environ.get("WARPSKIN_AIRWAY_DATA", ""), "../shared/data/artisynth-airway"]
+    for c in candidates:
+        if c and (Path(c) / "tongue" / "tongue.elem").is_file():
+            return Path(c)
+    where = path or "$WARPSKIN_AIRWAY_DATA or ../shared/data/artisynth-airway"
+    raise InputError(f"airway: the ArtiSynth airway data was not found at {where} (give --set data=FOLDER)")
+
+
+class Airway(Scene):
+    description = "ArtiSynth airway: muscle-driven FEM tongue, skinned airway, area function and voice (needs the data)"
+    params = {"data": "", "exciter": "GGP", "activation": 0.4, "ramp_time": 0.25, "wav": "", "f0": 110.0, "gravity": True}
+    duration = 0.5
+    dt = 0.01
+    fps = 50.0
+
+    def __init__(self, device="cpu", **params):
+        super().__init__(device, **params)
+        from warpskin.acoustics import SkinVoice, TwoMassParams
+        from warpskin.skinning.distance_weights import fem_surface
+        from warpskin.acoustics.synth import q_for_f0
+        from warpskin.coupling import CoupledSolver, ModelSkin
+        from warpskin.dynamics.tongue import build_tongue
+        from warpskin.io.artisynth import airway_centreline, load_rigid_meshes
+        from warpskin.io.trimesh import read_obj
+
+        if not 0.0 <= self.p["activation"] <= 1.0:
+            raise InputError(f"airway: activation must be in [0, 1], got {self.p['activation']}")
+        if self.p["ramp_time"] <= 0:
+            raise InputError(f"airway: ramp_time must be > 0 s, got {self.p['ramp_time']}")
+        data = find_airway_data(self.p["data"])
+        g = (0.0, 0.0, -9.81) if self.p["gravity"] else (0.0, 0.0, 0.0)
+        tm = build_tongue(data, scalar="float64", gravity=g)
+        self.model, self.tongue = tm.model, tm.tongue
+        self.ex = self.model.exciter(self.p["exciter"])
+        rigid = load_rigid_meshes(data, ["jaw", "maxilla"])
+        skin_mesh = read_obj(data / "airway" / "badinairwaylips_morphed_n.obj", name="airway")
+        identity = np.array([0, 0, 0, 0, 0, 0, 1.0])
+        self.skin = ModelSkin(self.model, skin_mesh, fems=[self.model.fems[0]],
+                              static_frames=[(identity, rigid["jaw"].mesh), (identity, rigid["maxilla"].mesh)],
+                              max_influences=4, name="airway")
+        self.solver = CoupledSolver(self.model, skins=[self.skin], refactor_every=10)
+        self.state = self.model.state()
+        self.state.skin_points = {"airway": self.skin.positions(self.state.node_q, self.state.body_q)}
+        self.control = self.model.control()
+        self.rigid = rigid
+        self.voice = SkinVoice(skin_mesh.faces, len(skin_mesh.points), airway_centreline(), lips_first=True)
+        a0 = self.voice.areas(self.state.skin_points["airway"])
+        self.voice.synth.set_glottis(TwoMassParams(q=q_for_f0(self.p["f0"], a0, self.voice.tracker.planes.length)))
+        self.audio = []
+        self.areas = []
+        self.surface = fem_surface(self.tongue.hexes)
+        self._last_t = None
+
+    def setup(self, recorder):
+        st = self.state
+        recorder.add_mesh("airway", st.skin_points["airway"], self.skin.mesh.faces, color=(0.9, 0.6, 0.6))
+        recorder.add_mesh("tongue", st.node_q, self.surface, color=(0.8, 0.3, 0.3))
+        for name in ("jaw", "maxilla"):
+            m = self.rigid[name].mesh
+            recorder.add_mesh(name, m.points, m.faces, color=(0.95, 0.95, 0.85))
+
+    def step(self, dt):
+        a = self.p["activation"] * min(1.0, (self.time + dt) / self.p["ramp_time"])
+        self.control.exciter_activation[:] = 0.0
+        self.control.exciter_activation[self.ex] = a
+        self.solver.step(self.state, self.state, self.control, dt)
+
+    def record(self, recorder, time):
+        st = self.state
+        pts = st.skin_points["airway"]
+        recorder.set_mesh_points("airway", pts, time)
+        recorder.set_mesh_points("tongue", st.node_q, time)
+        if self._last_t is None:  # frame 0: the shape only; sound starts with the motion
+            self.voice.areas(pts)
+        elif time > self._last_t:
+            self.audio.append(self.voice.step(pts, max(time - self._last_t, 1.0 / self.voice.fs)))
+        self._last_t = time
+        areas = self.voice.area_function.areas
+        self.areas.append(areas)
+        recorder.set_value("airway", "areas_m2", np.asarray(areas, np.float64), time)
+        recorder.set_value("tongue", "activation", float(self.control.exciter_activation[self.ex]), time)
+
+    def summary(self):
+        out = {}
+        tip = self.tongue.named_nodes.get("tip", 919)
+        d = self.state.node_q[tip] - self.model.node_rest[tip]
+        out["tongue tip displacement x, z (mm)"] = [round(float(1e3 * d[0]), 3), round(float(1e3 * d[2]), 3)]
+        if self.areas:
+            a0, a1 = np.asarray(self.areas[0]), np.asarray(self.areas[-1])
+            out["areas first frame (mm², lips → hypopharynx)"] = [round(float(v), 1) for v in 1e6 * a0]
+            out["areas last frame (mm²)"] = [round(float(v), 1) for v in 1e6 * a1]
+        if self.p["wav"] and self.audio:
+            from warpskin.acoustics import write_wav
+
+            sig = np.concatenate(self.audio)
+            write_wav(self.p["wav"], sig, 44100)
+            out["wav"] = f"{self.p['wav']} ({len(sig) / 44100:.2f} s)"
+        return out
+
+
+SCENE = Airway

@@ -1,0 +1,28 @@
+"""The airway scene on the real ArtiSynth data: tongue, skin, area function and voice together."""
+
+import wave
+
+import numpy as np
+import pytest
+
+from warpskin import InputError
+from warpskin.runner import run_scene
+
+
+def test_airway_scene_moves_skin_with_tongue_and_speaks(wp, airway_data, tmp_path):
+    wav = tmp_path / "a.wav"
+    s = run_scene("airway", out=tmp_path / "a.usdc", duration=0.1,
+                  params={"data": str(airway_data), "wav": str(wav), "activation": 0.5, "ramp_time": 0.05})["scene_summary"]
+    first = np.array(s["areas first frame (mm², lips → hypopharynx)"])
+    last = np.array(s["areas last frame (mm²)"])
+    # frame 0 is the rest skin: the reference areas of the data README (section 8.3, planes 0 and 13)
+    assert first[0] == pytest.approx(60.9, abs=0.2) and first[13] == pytest.approx(276.0, abs=0.2)
+    assert np.all(last > 0) and np.abs(last - first).max() > 1.0  # the tongue moved the skin
+    assert s["tongue tip displacement x, z (mm)"][0] < 0  # GGP pulls the tongue forward (−x)
+    with wave.open(str(wav)) as w:
+        assert w.getframerate() == 44100 and w.getnframes() == pytest.approx(0.1 * 44100, rel=0.05)
+
+
+def test_airway_scene_without_data_says_where_to_look(wp, tmp_path):
+    with pytest.raises(InputError, match="airway data was not found"):
+        run_scene("airway", duration=0.01, params={"data": str(tmp_path / "nowhere")})
