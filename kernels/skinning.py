@@ -151,6 +151,7 @@ def skinning_kernels(scalar=wp.float32):
     @wp.kernel(module=module)
     def skin_positions(
         mode: int,
+        stride: int,
         p0: wp.array(dtype=vec3),
         start: wp.array(dtype=wp.int32),
         conn: wp.array(dtype=wp.int32),
@@ -163,20 +164,52 @@ def skinning_kernels(scalar=wp.float32):
         X_pts: wp.array(dtype=vec3),
         out: wp.array(dtype=vec3),
     ):
-        """Skin vertex positions (eq. 3 of Stavness et al. 2014)."""
+        """Skin vertex positions (eq. 3 of Stavness et al. 2014).
+
+        ``stride`` > 0 says every vertex has exactly that many connections (``start`` is then not
+        read, which saves a dependent load per vertex); 0 uses the CSR offsets.
+        """
         v = wp.tid()
+        c0 = v * stride
+        c1 = c0 + stride
+        if stride == 0:
+            c0 = start[v]
+            c1 = start[v + 1]
         p = p0[v]
         acc = p
-        for c in range(start[v], start[v + 1]):
-            m = conn[c]
-            w = weight[c]
-            if m < 0:
-                j = -1 - m
-                acc = acc + w * (x_pts[j] - X_pts[j])
-            elif mode == 0:
-                acc = acc + w * (dR[m] @ p + dt[m] - p)
-        if mode == 1:
-            r, d, W, pivot = blend_dq(v, start, conn, weight, dq_r, dq_d)
+        if mode == 0:
+            for c in range(c0, c1):
+                m = conn[c]
+                w = weight[c]
+                if m < 0:
+                    j = -1 - m
+                    acc = acc + w * (x_pts[j] - X_pts[j])
+                else:
+                    acc = acc + w * (dR[m] @ p + dt[m] - p)
+        else:
+            # one pass: points add their displacement, frames their sign-consistent dual quaternion
+            r = quat(zero, zero, zero, zero)
+            d = quat(zero, zero, zero, zero)
+            W = zero
+            pivot = quat(zero, zero, zero, scalar(1.0))
+            have_pivot = int(0)
+            for c in range(c0, c1):
+                m = conn[c]
+                w = weight[c]
+                if m < 0:
+                    j = -1 - m
+                    acc = acc + w * (x_pts[j] - X_pts[j])
+                else:
+                    q = dq_r[m]
+                    if have_pivot == 0:
+                        pivot = q
+                        have_pivot = 1
+                    s = w
+                    if qdot(q, pivot) < zero:
+                        s = -w
+                    r = r + s * q
+                    d = d + s * dq_d[m]
+                    W = W + w
             if W > zero:
                 acc = acc + W * (dq_apply(r, d, p) - p)
         out[v] = acc

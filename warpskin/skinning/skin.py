@@ -95,6 +95,9 @@ class Skin:
         K, dev, s = self.K, self.device, self.np_dtype
         self._p0 = wp.array(p0.astype(s), dtype=K.vec3, device=dev)
         self._start = wp.array(weights.start, dtype=wp.int32, device=dev)
+        counts = np.diff(weights.start)
+        #: connections per vertex when all vertices have the same number (lets the kernel skip ``start``)
+        self._stride = int(counts[0]) if len(counts) and counts[0] > 0 and (counts == counts[0]).all() else 0
         self._conn = wp.array(weights.master, dtype=wp.int32, device=dev)
         self._weight = wp.array(weights.weight.astype(s), dtype=self.scalar, device=dev)
         self._T0 = wp.array(T0.astype(s), dtype=K.transform, device=dev)
@@ -174,7 +177,8 @@ class Skin:
     def launch_positions(self, out):
         """Skin positions into the Warp array ``out`` (V vec3) from the current masters (capturable)."""
         wp = init_warp()
-        wp.launch(self.K.skin_positions, self.num_vertices, inputs=[*self._common(), self._x, self._X], outputs=[out], device=self.device)
+        c = self._common()
+        wp.launch(self.K.skin_positions, self.num_vertices, inputs=[c[0], self._stride, *c[1:], self._x, self._X], outputs=[out], device=self.device)
         return out
 
     def positions(self, frame_poses=None, points=None, *, out=None):
