@@ -196,3 +196,43 @@ def test_fem_block_rests_on_a_rigid_table(wp):
     assert len(c["gap"]) == 9 and c["gap"].min() > -1e-3  # the 3x3 bottom nodes
     assert abs(c["force"].sum(0)[2] - weight) < 0.01 * weight
     assert np.abs(st.node_qd).max() < 5e-3
+
+
+def test_spring_on_a_skin_marker_equals_the_same_spring_on_the_node(wp):
+    """A skin vertex bound to one FEM node with weight 1: a spring on its marker must move the model
+    exactly as the dynamics' own spring on that node does (forces through Gᵀ, stiffness in the solve)."""
+    from warpskin.coupling import SkinSpring
+    from warpskin.skinning.distance_weights import fem_surface
+
+    def build(with_node_spring):
+        b = ModelBuilder(gravity=(0.0, 0.0, -9.81))
+        X, E = box_hex_mesh((2, 1, 1), (0.1, 0.05, 0.05))
+        fem = b.add_fem(X, E, NeoHookeanMaterial(mu=2e4, kappa=2e5), density=1000.0, rayleigh=(1.0, 0.01))
+        b.fix_nodes(fem.nodes(np.nonzero(X[:, 0] == 0.0)[0]))
+        tip = int(np.argmax(X[:, 0] + X[:, 1] + X[:, 2]))
+        anchor = X[tip] + [0.02, 0.0, 0.05]
+        if with_node_spring:
+            b.add_spring(b.point("node", tip), b.point("world", local=anchor), stiffness=300.0, rest_length=0.02, damping=0.5)
+        return b.finalize("cpu", scalar="float64"), X, E, tip, anchor
+
+    model_a, X, E, tip, anchor = build(False)
+    tri = fem_surface(E)
+    verts = np.unique(tri)
+    w = make_skin_weights(len(X), num_points=len(X), points=(verts, verts, np.ones(len(verts))), base_weight=np.where(np.isin(np.arange(len(X)), verts), 0.0, 1.0))
+    from warpskin.io.trimesh import TriMesh
+
+    skin = ModelSkin(model_a, TriMesh(X, tri), weights=w, name="skin")
+    skin.add_markers([X[tip]])
+    spring = SkinSpring("skin", 0, ("world", anchor), stiffness=300.0, rest_length=0.02, damping=0.5)
+    coupled = CoupledSolver(model_a, skins=[skin], skin_springs=[spring])
+    model_b, *_ = build(True)
+    plain = ImplicitEulerSolver(model_b)
+    a, b2 = model_a.state(), model_b.state()
+    ca, cb = model_a.control(), model_b.control()
+    for _ in range(10):
+        coupled.step(a, a, ca, 0.01)
+        plain.step(b2, b2, cb, 0.01)
+    assert np.abs(a.node_q - model_a.node_rest).max() > 1e-3  # it moved
+    assert np.allclose(a.node_q, b2.node_q, atol=1e-10, rtol=0) and np.allclose(a.node_qd, b2.node_qd, atol=1e-8, rtol=0)
+    with pytest.raises(InputError, match="no marker 3"):
+        CoupledSolver(model_a, skins=[skin], skin_springs=[SkinSpring("skin", 3, ("world", anchor), stiffness=1.0)])

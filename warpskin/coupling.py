@@ -25,7 +25,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .dynamics.solver import ImplicitEulerSolver
-from .errors import InputError
+from .errors import InputError, SimulationError
 from .io.trimesh import TriMesh
 from .skinning import FemMaster, Skin, SkinMarkers, compute_skin_weights
 from .skinning.distance_weights import fem_surface
@@ -136,6 +136,30 @@ class ModelSkin:
 
 
 @dataclass
+class SkinSpring:
+    """An axial spring or muscle with one end on a skin marker, the other on a marker, node, body or the world.
+
+    ``other``: ``("world", p)`` (p (3,) m), ``("node", i)``, ``("body", b, local (3,) m in the body frame)``
+    or ``("marker", skin_name, k)``. ``kind`` "spring": T = k (l − l0) + c l̇ (``stiffness`` N/m,
+    ``rest_length`` m, default the initial length, ``damping`` N s/m); "muscle": Hill-type
+    T = F_max (a f_L(l/l_opt) + f_P(l/l_opt)) + c l̇ with activation a =
+    ``control.skin_muscle_activation[i]`` (i = this spring's index). The force reaches the masters
+    through G_mᵀ and its stiffness (Jᵀ K J, with J the relative-velocity Jacobian through G) enters the
+    implicit solve of the same step.
+    """
+
+    skin: str
+    marker: int
+    other: tuple
+    kind: str = "spring"
+    stiffness: float = 0.0
+    rest_length: float | None = None
+    damping: float = 0.0
+    max_force: float = 0.0
+    optimal_length: float | None = None
+
+
+@dataclass
 class Collidable:
     """A mesh that takes part in contact: ``kind`` "skin" (a :class:`ModelSkin`), "body" (a rigid
     body with a mesh in body coordinates) or "fem" (the surface of an FEM). Collidables that receive
@@ -180,14 +204,17 @@ class CoupledSolver(ImplicitEulerSolver):
         contact_pairs: ``(A, B)`` :class:`Collidable` pairs: vertices of A against the closed mesh B.
         margin: contact detection distance (m); pairs closer than this are constrained.
         restitution_rate: fraction of a penetration removed per step (0..1).
+        skin_springs: :class:`SkinSpring` objects (springs and muscles on skin markers).
         pgs_iterations, pgs_tol: projected Gauss–Seidel settings.
         kwargs: passed to :class:`~warpskin.dynamics.solver.ImplicitEulerSolver`.
     """
 
-    def __init__(self, model, *, skins=(), contact_pairs=(), margin=1e-3, restitution_rate=0.2, pgs_iterations=500,
-                 pgs_tol=1e-10, **kwargs):
+    def __init__(self, model, *, skins=(), contact_pairs=(), skin_springs=(), margin=1e-3, restitution_rate=0.2,
+                 pgs_iterations=500, pgs_tol=1e-10, **kwargs):
         super().__init__(model, **kwargs)
         self.skins = {s.name: s for s in skins}
+        self.skin_springs = list(skin_springs)
+        self._check_springs()
         self.contact_pairs = list(contact_pairs)
         for a, b in self.contact_pairs:
             if b.kind == "skin":
@@ -229,6 +256,88 @@ class CoupledSolver(ImplicitEulerSolver):
         rows = np.repeat(np.arange(3 * k), 6)
         cols = np.tile(d + np.arange(6), 3 * k)
         return sp.csr_matrix((blocks.ravel(), (rows, cols)), shape=(3 * k, self.ndof))
+
+    # ------------------------------------------------------------------ springs and muscles on the skin
+    def _check_springs(self):
+        s0 = self.model.state()
+        for i, sp_ in enumerate(self.skin_springs):
+            if sp_.kind not in ("spring", "muscle"):
+                raise InputError(f"skin spring {i}: kind must be 'spring' or 'muscle', got {sp_.kind!r}")
+            ms = self._skin(sp_.skin)
+            if ms.markers is None or not (0 <= sp_.marker < len(ms.markers)):
+                raise InputError(f"skin spring {i}: skin {sp_.skin!r} has no marker {sp_.marker}")
+            if sp_.stiffness < 0 or sp_.damping < 0 or sp_.max_force < 0:
+                raise InputError(f"skin spring {i}: stiffness, damping and max_force must be >= 0")
+            pa, _ = self._end(("marker", sp_.skin, sp_.marker), s0.node_q, s0.body_q, jac=False)
+            pb, _ = self._end(sp_.other, s0.node_q, s0.body_q, jac=False)
+            l0 = float(np.linalg.norm(pb - pa))
+            if sp_.rest_length is None:
+                sp_.rest_length = l0
+            if sp_.optimal_length is None:
+                sp_.optimal_length = l0
+            if sp_.kind == "muscle" and not sp_.optimal_length > 0:
+                raise InputError(f"skin muscle {i}: optimal length must be > 0 m")
+
+    def _end(self, end, x, body_q, jac=True):
+        """World position (3,) of a spring end and its velocity Jacobian (3, ndof) (sparse)."""
+        from .dynamics.rigid import quat_to_matrix
+
+        kind = end[0]
+        if kind == "world":
+            return np.asarray(end[1], np.float64).reshape(3), (sp.csr_matrix((3, self.ndof)) if jac else None)
+        if kind == "node":
+            i = int(end[1])
+            if not 0 <= i < self.model.node_count:
+                raise InputError(f"spring end: unknown node {i}")
+            J = sp.csr_matrix((np.ones(3), (np.arange(3), 3 * i + np.arange(3))), shape=(3, self.ndof)) if jac else None
+            return x[i].copy(), J
+        if kind == "body":
+            b = int(end[1])
+            if not 0 <= b < self.model.body_count:
+                raise InputError(f"spring end: unknown body {b}")
+            r = quat_to_matrix(body_q[b, 3:]) @ np.asarray(end[2], np.float64).reshape(3)
+            J = None
+            if jac:
+                blk = np.hstack([np.eye(3), -_skew(r)])
+                J = sp.csr_matrix((blk.ravel(), (np.repeat(np.arange(3), 6), np.tile(self.n3 + 6 * b + np.arange(6), 3))), shape=(3, self.ndof))
+            return body_q[b, :3] + r, J
+        if kind == "marker":
+            ms = self._skin(end[1])
+            k = int(end[2])
+            if ms.markers is None or not 0 <= k < len(ms.markers):
+                raise InputError(f"spring end: skin {end[1]!r} has no marker {k}")
+            pos = ms.markers.positions(ms.positions(x, body_q))[k]
+            J = None
+            if jac:
+                S = ms.markers.selection()[3 * k : 3 * k + 3]
+                J = (S @ ms.jacobian(x, body_q, self.ndof)).tocsr()
+            return pos, J
+        raise InputError(f"spring end kind must be world, node, body or marker, got {kind!r}")
+
+    def _skin_spring_terms(self, x, body_q, control, f, h):
+        """Adds the skin springs' forces to f; returns the matrix added to the system (ndof, ndof) or None."""
+        if not self.skin_springs:
+            return None
+        act = np.asarray(getattr(control, "skin_muscle_activation", np.zeros(len(self.skin_springs))), np.float64).reshape(-1)
+        if len(act) != len(self.skin_springs):
+            raise InputError(f"control.skin_muscle_activation has {len(act)} entries for {len(self.skin_springs)} skin springs")
+        extra = None
+        for i, s_ in enumerate(self.skin_springs):
+            pa, Ja = self._end(("marker", s_.skin, s_.marker), x, body_q)
+            pb, Jb = self._end(s_.other, x, body_q)
+            d = pb - pa
+            l = float(np.linalg.norm(d))
+            if not np.isfinite(l) or l == 0.0:
+                raise SimulationError(f"skin spring {i}: zero or invalid length")
+            n = d / l
+            T, dT = _axial_tension(s_, pa, pb, act[i])
+            Jrel = (Jb - Ja).tocsr()
+            f -= Jrel.T @ (T * n)
+            K = dT * np.outer(n, n) + (T / l) * (np.eye(3) - np.outer(n, n))
+            B = h * h * K + h * s_.damping * np.outer(n, n)
+            term = Jrel.T @ sp.csr_matrix(B) @ Jrel
+            extra = term if extra is None else extra + term
+        return extra
 
     def detect_contacts(self, x, body_q):
         """Contacts at node positions ``x`` and body poses ``body_q``: dict of arrays and the rows N."""
@@ -297,6 +406,7 @@ class CoupledSolver(ImplicitEulerSolver):
             if len(gf) != self.ndof:
                 raise InputError(f"control.generalized_forces has {len(gf)} entries, the model has {self.ndof} dofs")
             f += gf
+        self._extra = self._skin_spring_terms(x, body_q, control, f, h)
         for name, forces in (getattr(control, "skin_forces", None) or {}).items():
             f += self._skin(name).generalized_forces(forces, x, body_q, self.ndof)
         for name, forces in (getattr(control, "marker_forces", None) or {}).items():
@@ -316,6 +426,13 @@ class CoupledSolver(ImplicitEulerSolver):
         if name not in self.skins:
             raise InputError(f"no skin named {name!r} (skins: {', '.join(self.skins) or 'none'})")
         return self.skins[name]
+
+    def _reduce(self, A, P):
+        Ared = super()._reduce(A, P)
+        extra = getattr(self, "_extra", None)
+        if extra is not None:
+            Ared = (Ared + (P.T @ extra @ P)).tocsr()
+        return Ared
 
     def _build_P(self, x, bp):
         P = super()._build_P(x, bp)
@@ -357,6 +474,30 @@ class CoupledSolver(ImplicitEulerSolver):
         super().step(state_in, state_out, control, dt)
         body_q = state_out.body_q
         state_out.skin_points = {n: s.positions(state_out.node_q, body_q) for n, s in self.skins.items()}
+
+
+def _skew(a):
+    return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+
+
+def _axial_tension(s_, pa, pb, activation):
+    """Tension T (N) and dT/dl of a skin spring or muscle, by the dynamics' own axial-force kernels."""
+    import warp as wp
+
+    from .kernels import rigid as kr
+
+    f64 = lambda v: wp.array([float(v)], dtype=wp.float64, device="cpu")  # noqa: E731
+    xa = wp.array(np.asarray(pa, np.float64).reshape(1, 3), dtype=wp.vec3d, device="cpu")
+    xb = wp.array(np.asarray(pb, np.float64).reshape(1, 3), dtype=wp.vec3d, device="cpu")
+    T, dT, c = (wp.zeros(1, dtype=wp.float64, device="cpu") for _ in range(3))
+    if s_.kind == "spring":
+        wp.launch(kr.spring_tension, 1, inputs=[xa, xb, f64(s_.stiffness), f64(s_.rest_length), f64(s_.damping)],
+                  outputs=[T, dT, c], device="cpu")
+    else:
+        law = wp.array([0], dtype=wp.int32, device="cpu")
+        wp.launch(kr.hill_muscle_tension, 1, inputs=[xa, xb, f64(s_.max_force), f64(s_.optimal_length), f64(s_.damping),
+                                                     f64(activation), law], outputs=[T, dT, c], device="cpu")
+    return float(T.numpy()[0]), float(dT.numpy()[0])
 
 
 def _pgs(D, w0, iterations, tol, warm=None):
