@@ -45,16 +45,21 @@ def vertex_face_contacts(
 def pgs_solve(
     D: wp.array2d(dtype=wp.float64),
     w0: wp.array(dtype=wp.float64),
+    normal_of: wp.array(dtype=wp.int32),
+    mu: wp.float64,
     iterations: int,
     tol: wp.float64,
     lam: wp.array(dtype=wp.float64),
     sweeps: wp.array(dtype=wp.int32),
 ):
-    """Projected Gauss–Seidel for 0 ≤ λ ⊥ D λ + w0 ≥ 0, in one thread (λ holds the warm start).
+    """Projected Gauss–Seidel for the contact complementarity problem, in one thread.
 
-    D (n, n) is the contact Schur complement (symmetric positive semi-definite, maybe singular: a
-    tiny diagonal floor keeps each update defined). Stops when no λ changes by more than ``tol``
-    relative to max |λ|; ``sweeps[0]`` receives the number of sweeps made.
+    Rows with ``normal_of[i] < 0`` are normal contacts: 0 ≤ λ_i ⊥ (D λ + w0)_i ≥ 0. The others are
+    friction rows of the normal row ``normal_of[i]``: |λ_i| ≤ μ λ_n, with (D λ + w0)_i = 0 inside the
+    bound (sticking) — Coulomb's law with a pyramidal cone. D (n, n) is the Schur complement
+    (symmetric positive semi-definite, maybe singular: a tiny diagonal floor keeps each update
+    defined). λ holds the warm start on entry. Stops when no λ changes by more than ``tol`` relative
+    to max |λ|; ``sweeps[0]`` receives the number of sweeps made.
     """
     n = w0.shape[0]
     dmax = wp.float64(0.0)
@@ -70,10 +75,16 @@ def pgs_solve(
                 wi = w0[i]
                 for j in range(n):
                     wi = wi + D[i, j] * lam[j]
-                new = wp.max(wp.float64(0.0), lam[i] - wi / wp.max(D[i, i], floor))
+                new = lam[i] - wi / wp.max(D[i, i], floor)
+                k = normal_of[i]
+                if k < 0:
+                    new = wp.max(wp.float64(0.0), new)
+                else:
+                    bound = mu * lam[k]
+                    new = wp.clamp(new, -bound, bound)
                 change = wp.max(change, wp.abs(new - lam[i]))
                 lam[i] = new
-                lmax = wp.max(lmax, new)
+                lmax = wp.max(lmax, wp.abs(new))
             sweeps[0] = it + 1
             if change <= tol * wp.max(wp.float64(1.0), lmax):
                 done = 1

@@ -236,3 +236,43 @@ def test_spring_on_a_skin_marker_equals_the_same_spring_on_the_node(wp):
     assert np.allclose(a.node_q, b2.node_q, atol=1e-10, rtol=0) and np.allclose(a.node_qd, b2.node_qd, atol=1e-8, rtol=0)
     with pytest.raises(InputError, match="no marker 3"):
         CoupledSolver(model_a, skins=[skin], skin_springs=[SkinSpring("skin", 3, ("world", anchor), stiffness=1.0)])
+
+
+@pytest.mark.parametrize("slope_deg,sticks", [(15.0, True), (35.0, False)])
+def test_coulomb_friction_on_an_inclined_skinned_floor(wp, slope_deg, sticks):
+    """μ = 0.5: a box sticks on a 15° skinned slope (tan 15° < μ) and slides down a 35° slope with
+    the analytic acceleration g (sin θ − μ cos θ)."""
+    from scipy.spatial.transform import Rotation
+
+    from warpskin.io.trimesh import TriMesh
+
+    mu, th = 0.5, np.radians(slope_deg)
+    R = Rotation.from_rotvec([0.0, th, 0.0])
+    b = ModelBuilder(gravity=(0.0, 0.0, -9.81))
+    ground = b.add_body(kind="fixed", position=(0.0, 0.0, 0.0), name="ground")
+    cube0 = grid_box((0.02, 0.02, 0.02), (0.0, 0.0, 0.02 + 2e-4), divisions=2)
+    cube_mesh = TriMesh(R.apply(cube0.points), cube0.faces)
+    cube = b.add_body(mesh=cube_mesh, density=1000.0, name="box")
+    model = b.finalize("cpu", scalar="float64")
+    floor0 = grid_box((0.3, 0.1, 0.02), (0.0, 0.0, -0.02), divisions=4)
+    floor_mesh = TriMesh(R.apply(floor0.points), floor0.faces)
+    V = len(floor_mesh.points)
+    floor = ModelSkin(model, floor_mesh, bodies=[ground], weights=make_skin_weights(V, num_frames=1, frames=(np.arange(V), np.zeros(V, int), np.ones(V))))
+    solver = CoupledSolver(model, skins=[floor], friction=mu, margin=1e-3,
+                           contact_pairs=[(body_collidable(model, cube, cube_mesh), skin_collidable(floor))])
+    st, ctl = model.state(), model.control()
+    down = R.apply([-1.0, 0.0, 0.0])  # down the slope (rotation about +y tilts +x upwards)
+    if down[2] > 0:
+        down = -down
+    dt = 0.005
+    v = []
+    for i in range(80):
+        solver.step(st, st, ctl, dt)
+        v.append(st.body_qd[cube, :3] @ down)
+    if sticks:
+        assert abs(v[-1]) < 1e-3
+    else:
+        a = (v[-1] - v[39]) / (40 * dt)
+        want = 9.81 * (np.sin(th) - mu * np.cos(th))
+        print(f"slide: a = {a:.4f} m/s² vs g(sin θ − μ cos θ) = {want:.4f}")
+        assert a == pytest.approx(want, rel=0.03), (a, want)

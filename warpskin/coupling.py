@@ -204,13 +204,15 @@ class CoupledSolver(ImplicitEulerSolver):
         contact_pairs: ``(A, B)`` :class:`Collidable` pairs: vertices of A against the closed mesh B.
         margin: contact detection distance (m); pairs closer than this are constrained.
         restitution_rate: fraction of a penetration removed per step (0..1).
+        friction: Coulomb friction coefficient μ (0: frictionless); two tangent rows per contact,
+            |λ_t| ≤ μ λ_n on each (a pyramidal cone).
         skin_springs: :class:`SkinSpring` objects (springs and muscles on skin markers).
         pgs_iterations, pgs_tol: projected Gauss–Seidel settings.
         kwargs: passed to :class:`~warpskin.dynamics.solver.ImplicitEulerSolver`.
     """
 
     def __init__(self, model, *, skins=(), contact_pairs=(), skin_springs=(), margin=1e-3, restitution_rate=0.2,
-                 pgs_iterations=500, pgs_tol=1e-10, **kwargs):
+                 friction=0.0, pgs_iterations=500, pgs_tol=1e-10, **kwargs):
         super().__init__(model, **kwargs)
         self.skins = {s.name: s for s in skins}
         self.skin_springs = list(skin_springs)
@@ -221,7 +223,9 @@ class CoupledSolver(ImplicitEulerSolver):
                 TriMesh(b.skin.mesh.points, b.faces, name=b.name).require_closed("receiving contacts")
         if margin < 0:
             raise InputError(f"contact margin must be >= 0 m, got {margin}")
-        self.margin, self.restitution_rate = float(margin), float(restitution_rate)
+        if friction < 0:
+            raise InputError(f"friction coefficient must be >= 0, got {friction}")
+        self.margin, self.restitution_rate, self.friction = float(margin), float(restitution_rate), float(friction)
         self.pgs_iterations, self.pgs_tol = int(pgs_iterations), float(pgs_tol)
         self.last_contacts = _empty_contacts()
         self._N = None
@@ -383,8 +387,11 @@ class CoupledSolver(ImplicitEulerSolver):
                 Jj = sp.diags(np.repeat(beta[:, j], 3)) @ Jj
                 JB = Jj if JB is None else JB + Jj
             Jrel = (JA - JB).tocsr()
-            Nsel = sp.csr_matrix((nvec.ravel(), (np.repeat(np.arange(n), 3), np.arange(3 * n))), shape=(n, 3 * n))
-            rows.append(Nsel @ Jrel)
+            sel = lambda d: sp.csr_matrix((d.ravel(), (np.repeat(np.arange(n), 3), np.arange(3 * n))), shape=(n, 3 * n))  # noqa: E731
+            t1, t2 = _tangents(nvec)
+            rows.append((sel(nvec) @ Jrel, sel(t1) @ Jrel, sel(t2) @ Jrel))
+            out["tangent1"].append(t1)
+            out["tangent2"].append(t2)
             out["pair"].append(np.full(n, ip))
             out["vertex"].append(v)
             out["face"].append(f)
@@ -393,8 +400,12 @@ class CoupledSolver(ImplicitEulerSolver):
             out["point"].append(c)
         empty = _empty_contacts()
         res = {k: (np.concatenate(val) if val else empty[k]) for k, val in out.items()}
-        N = sp.vstack(rows).tocsr() if rows else sp.csr_matrix((0, self.ndof))
-        return res, N
+        if not rows:
+            return res, sp.csr_matrix((0, self.ndof))
+        N = sp.vstack([r[0] for r in rows])
+        if self.friction > 0:  # rows: all normals, then all first tangents, then all second tangents
+            N = sp.vstack([N, sp.vstack([r[1] for r in rows]), sp.vstack([r[2] for r in rows])])
+        return res, N.tocsr()
 
     # ------------------------------------------------------------------ solver hooks
     def _line_forces(self, x, bp, bq, control, f, h):
@@ -454,8 +465,14 @@ class CoupledSolver(ImplicitEulerSolver):
         Nred = (N @ self._P).tocsr()
         c0 = N @ self._ub
         gap = self._contacts["gap"]
-        # target: gap + h N u >= 0 when separated (speculative), remove a fraction of penetrations
+        k = len(gap)
+        # target: gap + h N u >= 0 when separated (speculative), remove a fraction of penetrations;
+        # friction rows aim at zero tangential velocity within |λ_t| ≤ μ λ_n
         b = np.where(gap >= 0, -gap / h, -self.restitution_rate * gap / h)
+        normal_of = np.full(k, -1, np.int32)
+        if self.friction > 0:
+            b = np.concatenate([b, np.zeros(2 * k)])
+            normal_of = np.concatenate([normal_of, np.arange(k), np.arange(k)]).astype(np.int32)
         y0 = base(np.zeros(self.nred))
         Y = np.stack([base(np.asarray(Nred[i].todense()).ravel()) - y0 for i in range(Nred.shape[0])], axis=1)
         D = np.asarray(Nred @ Y)
@@ -463,9 +480,14 @@ class CoupledSolver(ImplicitEulerSolver):
         def solve(rr):
             u0 = base(rr)
             w0 = Nred @ u0 + c0 - b
-            lam = _pgs(D, w0, self.pgs_iterations, self.pgs_tol, warm=getattr(self, "_lam_warm", None))
+            lam = _pgs(D, w0, self.pgs_iterations, self.pgs_tol, warm=getattr(self, "_lam_warm", None),
+                       normal_of=normal_of, mu=self.friction)
             self._lam_warm = lam
-            self.last_contacts = dict(self._contacts, impulse=lam, force=(lam / h)[:, None] * self._contacts["normal"])
+            c = self._contacts
+            force = (lam[:k] / h)[:, None] * c["normal"]
+            if self.friction > 0:
+                force = force + (lam[k : 2 * k] / h)[:, None] * c["tangent1"] + (lam[2 * k :] / h)[:, None] * c["tangent2"]
+            self.last_contacts = dict(c, impulse=lam[:k], force=force)
             return u0 + Y @ lam
 
         return solve
@@ -474,6 +496,14 @@ class CoupledSolver(ImplicitEulerSolver):
         super().step(state_in, state_out, control, dt)
         body_q = state_out.body_q
         state_out.skin_points = {n: s.positions(state_out.node_q, body_q) for n, s in self.skins.items()}
+
+
+def _tangents(n):
+    """Two unit tangents (k, 3) each, orthogonal to the unit normals n (k, 3) and to each other."""
+    a = np.where(np.abs(n[:, :1]) < 0.9, np.array([[1.0, 0.0, 0.0]]), np.array([[0.0, 1.0, 0.0]]))
+    t1 = np.cross(n, a)
+    t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
+    return t1, np.cross(n, t1)
 
 
 def _skew(a):
@@ -500,8 +530,9 @@ def _axial_tension(s_, pa, pb, activation):
     return float(T.numpy()[0]), float(dT.numpy()[0])
 
 
-def _pgs(D, w0, iterations, tol, warm=None):
-    """Projected Gauss–Seidel for 0 ≤ λ ⊥ D λ + w0 ≥ 0 (a Warp kernel, one thread on the CPU)."""
+def _pgs(D, w0, iterations, tol, warm=None, normal_of=None, mu=0.0):
+    """Projected Gauss–Seidel for the contact LCP (a Warp kernel, one thread on the CPU); see
+    :func:`warpskin.kernels.contact.pgs_solve` for the rows and bounds."""
     import warp as wp
 
     from .kernels.contact import pgs_solve
@@ -512,12 +543,15 @@ def _pgs(D, w0, iterations, tol, warm=None):
     ww = wp.array(np.asarray(w0, np.float64), dtype=wp.float64, device="cpu")
     lam = wp.array(lam0, dtype=wp.float64, device="cpu")
     sweeps = wp.zeros(1, dtype=wp.int32, device="cpu")
-    wp.launch(pgs_solve, 1, inputs=[Dw, ww, int(iterations), float(tol)], outputs=[lam, sweeps], device="cpu")
+    nof = np.full(n, -1, np.int32) if normal_of is None else np.asarray(normal_of, np.int32)
+    nof_w = wp.array(nof, dtype=wp.int32, device="cpu")
+    wp.launch(pgs_solve, 1, inputs=[Dw, ww, nof_w, float(mu), int(iterations), float(tol)], outputs=[lam, sweeps], device="cpu")
     return lam.numpy()
 
 
 _CONTACT_FIELDS = {"pair": (np.int64, ()), "vertex": (np.int64, ()), "face": (np.int64, ()), "normal": (np.float64, (3,)),
-                   "gap": (np.float64, ()), "point": (np.float64, (3,))}
+                   "gap": (np.float64, ()), "point": (np.float64, (3,)), "tangent1": (np.float64, (3,)),
+                   "tangent2": (np.float64, (3,))}
 
 
 def _empty_contacts():
