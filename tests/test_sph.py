@@ -316,3 +316,54 @@ def test_liquid_flows_around_an_obstacle_mesh(wp):
         assert r.min() > R, f"frame {f}: a particle is {R - r.min():.2e} m inside the ball"
         assert s.count_leaks() == 0
     assert s.positions()[:, 1].min() < c[1]  # the liquid got past the ball's equator
+
+
+def tube_mesh(R, Lz, n_theta, n_z):
+    """Open cylinder x² + y² = R², 0 ≤ z ≤ Lz (normals outward)."""
+    th = np.arange(n_theta) * 2 * np.pi / n_theta
+    z = np.linspace(0, Lz, n_z + 1)
+    T, Zg = np.meshgrid(th, z, indexing="ij")
+    pts = np.stack([R * np.cos(T).ravel(), R * np.sin(T).ravel(), Zg.ravel()], 1)
+    v = np.arange(T.size).reshape(n_theta, n_z + 1)
+    vn = np.roll(v, -1, axis=0)
+    a, b, c, d = v[:, :-1], vn[:, :-1], v[:, 1:], vn[:, 1:]
+    f = np.concatenate([np.stack([a, b, d], -1).reshape(-1, 3), np.stack([a, d, c], -1).reshape(-1, 3)])
+    return TriMesh(pts, f, name="pipe")
+
+
+def hagen_poiseuille_series(r, t, g, nu, R, terms=30):
+    """Start-up pipe flow from rest under body force g (the SPH notes, §8): Bessel series."""
+    from scipy.special import j0, j1, jn_zeros
+
+    u = g / (4 * nu) * (R**2 - r**2)
+    for lam in jn_zeros(0, terms):
+        u -= 2 * g * R**2 / nu * j0(lam * r / R) / (lam**3 * j1(lam)) * math.exp(-(lam**2) * nu * t / R**2)
+    return u
+
+
+def test_hagen_poiseuille_pipe_profile(wp):
+    """Ho et al. 2014's viscosity check: pipe R = 8Δx (0.8 mm), ν = 1e-6 m²/s, periodic along z, liquid
+    seeded in rings one Δx apart (conforming to the wall): the radial profile at t = R²/ν within 5 %
+    of u_max = gR²/(4ν) of the Bessel-series solution."""
+    dx, nu, g = 1e-4, 1e-6, 1e-3
+    R, Lz = 8 * dx, 6 * dx
+    p = FluidParams(dx=dx, viscosity=nu * 1000, sound_speed=0.02, gravity=(0, 0, g), clamp_pressure=False)
+    ring = [np.zeros((1, 2))]
+    for k in range(1, 8):
+        m = int(round(2 * np.pi * k))
+        th = np.arange(m) * 2 * np.pi / m + 0.3 * k
+        ring.append(k * dx * np.stack([np.cos(th), np.sin(th)], 1))
+    ring = np.concatenate(ring)
+    x0 = np.concatenate([np.column_stack([ring, np.full(len(ring), (j + 0.5) * dx)]) for j in range(6)])
+    wall = MeshBoundary(tube_mesh(R, Lz, 50, 6), spacing=dx, require_closed=False, guard=False)
+    wall.keep_samples(wall.sample_positions()[:, 2] < Lz - 1e-9)
+    s = WCSPHSolver(p, x0, boundaries=[wall], period=(0, 0, Lz), domain_lo=(0, 0, 0))
+    s.advance(R**2 / nu)
+    x, v = s.positions(), s.velocities()
+    r = np.hypot(x[:, 0], x[:, 1])
+    ref = hagen_poiseuille_series(r, s.time, g, nu, R)
+    umax = g * R**2 / (4 * nu)
+    bins = np.digitize(r, np.linspace(0, R, 9))
+    err = max(abs(v[bins == k, 2].mean() - ref[bins == k].mean()) for k in np.unique(bins)) / umax
+    print("hagen-poiseuille: max radial-bin error %.3f u_max" % err)
+    assert err < 0.05
