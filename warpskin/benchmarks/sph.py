@@ -10,7 +10,8 @@ Cases (each beside a SciPy/NumPy reference in the same process):
   a CUDA graph of ``--substeps`` sub-steps is replayed. Reference: a vectorised NumPy step of the
   fluid–fluid terms (cKDTree pairs, np.add.at scatters).
 - ``bolus``: the 5 mL, 5213-particle water bolus of the paper in a closed sphere (Δx ≈ 0.99 mm,
-  c0 = 10 m/s): wall time per simulated second (the goal on an H100: < 10 s).
+  c0 = 10 m/s): wall time per simulated second (the goal on an H100: < 10 s); ``bolus_dfsph`` the
+  same with the DFSPH solver (no graphs: it reads its convergence on the host).
 """
 
 from __future__ import annotations
@@ -27,7 +28,8 @@ def add_arguments(parser):
     add_common_arguments(parser)
     parser.add_argument("--sizes", default=None,
                         help="comma-separated particle counts (default 10000 on CPU, 10000,100000,1000000 on CUDA)")
-    parser.add_argument("--cases", default="neighbours,step,bolus", help="comma-separated: neighbours,step,bolus")
+    parser.add_argument("--cases", default="neighbours,step,bolus",
+                        help="comma-separated: neighbours,step,bolus,bolus_dfsph")
     parser.add_argument("--substeps", type=int, default=0, help="sub-steps per timed call (0: 1 on CPU, 20 on CUDA)")
     parser.add_argument("--bolus-time", type=float, default=0.0,
                         help="simulated seconds to time in the bolus case (0: 0.005 on CPU, 0.05 on CUDA)")
@@ -138,8 +140,8 @@ def _step(wp, device, n, repeat, substeps, sync):
             "graph": s.use_graph}
 
 
-def _bolus(wp, device, sim_time, sync):
-    from ..sph import FluidParams, MeshBoundary, WCSPHSolver, seed_mesh, sphere_mesh
+def _bolus(wp, device, sim_time, sync, solver="wcsph"):
+    from ..sph import DFSPHSolver, FluidParams, MeshBoundary, WCSPHSolver, seed_mesh, sphere_mesh
 
     volume, count = 5.0e-6, 5213
     dx = (volume / count) ** (1.0 / 3.0)
@@ -148,7 +150,8 @@ def _bolus(wp, device, sim_time, sync):
     x = seed_mesh(sphere, dx)
     x = x[np.argsort(np.linalg.norm(x, axis=1))[:count]]
     p = FluidParams(dx=dx, viscosity=1e-3, max_speed=1.0)
-    s = WCSPHSolver(p, x, boundaries=[MeshBoundary(sphere, spacing=dx)], device=device)
+    cls = DFSPHSolver if solver == "dfsph" else WCSPHSolver
+    s = cls(p, x, boundaries=[MeshBoundary(sphere, spacing=dx)], device=device)
     frame = 1.0 / 200.0 if device.is_cuda else sim_time
     s.advance(frame)  # warm-up (and graph capture on CUDA)
     sync()
@@ -159,7 +162,7 @@ def _bolus(wp, device, sim_time, sync):
         t += frame
     sync()
     wall = time.perf_counter() - t0
-    return {"case": "bolus", "n": s.n, "boundary": s.nb, "dx_mm": dx * 1e3, "substeps": s.last_substeps,
+    return {"case": "bolus" if solver == "wcsph" else "bolus_dfsph", "n": s.n, "boundary": s.nb, "dx_mm": dx * 1e3, "substeps": s.last_substeps,
             "sim_s": t, "wall_s": wall, "wall_s_per_sim_s": wall / t, "leaks": s.count_leaks(), "graph": s.use_graph}
 
 
@@ -190,6 +193,8 @@ def main(args) -> int:
             rows.append(_step(wp, device, n, repeat, substeps, sync))
     if "bolus" in cases:
         rows.append(_bolus(wp, device, args.bolus_time or (0.05 if cuda else 0.005), sync))
+    if "bolus_dfsph" in cases:
+        rows.append(_bolus(wp, device, args.bolus_time or (0.05 if cuda else 0.005), sync, solver="dfsph"))
     rows = [{k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in r.items()} for r in rows]
     if not args.json:  # one table: every row gets every column
         keys = []

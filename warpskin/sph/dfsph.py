@@ -13,6 +13,8 @@ viscosity (not the divergence-free projection, which vanishes for a liquid at re
 
 from __future__ import annotations
 
+import numpy as np
+
 from ..errors import InputError, SimulationError
 from ..kernels import sph as K
 from . import terms as T
@@ -48,6 +50,10 @@ class DFSPHSolver(WCSPHSolver):
 
     def _dt_limit(self, speed: float) -> float:
         return self.params.dt_limit(speed, incompressible=True)
+
+    def _speed_growth(self, duration: float) -> float:
+        # dt ∝ 1/U here: allow for free fall during the outer step, so dt stays below the limit
+        return float(np.linalg.norm(self.gravity)) * duration
 
     def _speed_limit(self) -> float:
         return 100.0 * max(self.params.max_speed, 1e-6)

@@ -193,7 +193,7 @@ class WCSPHSolver:
             raise SimulationError(
                 f"SPH became unstable before step {self.step_count} (t = {self.time:.6g} s): the fastest particle "
                 f"moves at {u_fluid:.3g} m/s, above the speed of sound {self.params.c0:.3g} m/s (lower dt or raise c0)")
-        u = max(u_fluid, self.max_wall_speed(duration))
+        u = max(u_fluid + self._speed_growth(duration), self.max_wall_speed(duration))
         limit = self._dt_limit(u)
         if substeps is None:
             n = max(1, int(math.ceil(duration / limit * (1.0 - 1e-9))))
@@ -229,6 +229,10 @@ class WCSPHSolver:
         else:
             self._substeps(duration, n, moving)
         self._finish(duration, n, moving)
+
+    def _speed_growth(self, duration: float) -> float:
+        """Allowance (m/s) for the speed gained during the step (WCSPH: none, c0 dominates dt)."""
+        return 0.0
 
     def _speed_limit(self) -> float:
         return self.params.c0
