@@ -165,7 +165,8 @@ def test_bad_input_errors(wp):
         FluidParams(dx=dx, kernel="gauss")
 
 
-def test_bolus_in_squeezed_closed_mesh_does_not_leak(wp):
+@pytest.mark.parametrize("solver", [WCSPHSolver, DFSPHSolver])
+def test_bolus_in_squeezed_closed_mesh_does_not_leak(wp, solver):
     """A bolus in a closed box whose lid is pushed down to half the height and back (0.4 s) loses no
     particle: checked with the mesh leak counter and, independently, against the analytic box."""
     dx = 0.005
@@ -174,7 +175,7 @@ def test_bolus_in_squeezed_closed_mesh_does_not_leak(wp):
     x0 = seed_box(lo + 0.5 * dx, np.array([hi[0], 0.45 * hi[1], hi[2]]) - 0.5 * dx, dx)
     p = FluidParams(dx=dx, viscosity=0.05, max_speed=0.5, gravity=(0, -9.81, 0))
     wall = MeshBoundary(box, spacing=dx)
-    s = WCSPHSolver(p, x0, boundaries=[wall])
+    s = solver(p, x0, boundaries=[wall])
     n_frames, T = 20, 0.4
     lowest = 1.0
     for f in range(n_frames):
