@@ -145,6 +145,8 @@ def test_bad_input_errors(wp):
         MeshBoundary(open_mesh, spacing=dx)
     with pytest.raises(MeshError, match="closed"):
         seed_mesh(open_mesh, dx)
+    with pytest.raises(MeshError, match="guard"):
+        MeshBoundary(open_mesh, spacing=dx, require_closed=False)  # an open wall cannot be guarded
     p = FluidParams(dx=dx)
     x = seed_box((0.01, 0.01, 0.01), (0.09, 0.09, 0.09), dx)
     x_out = np.concatenate([x, [[0.15, 0.05, 0.05]]])

@@ -18,9 +18,9 @@ class MeshBoundary:
 
     mesh: the wall's TriMesh at the start (m), outward-oriented if closed.
     spacing: boundary particle spacing (m) (≈ 0.5–1 fluid dx).
-    container: True if the liquid is inside the mesh (then the mesh must be closed for the
-    inside checks and the leak counter; ``require_closed=False`` allows an open container, e.g. a
-    channel, whose guard uses face normals only); False for an obstacle the liquid stays out of.
+    container: True if the liquid is inside the mesh, False for an obstacle it stays out of. The
+    mesh must be closed for the inside checks, the guard and the leak counter; an open wall (e.g.
+    channel plates) needs ``require_closed=False, guard=False`` and has boundary particles only.
     no_slip: the guard gives corrected particles the wall velocity (else it removes only the normal
     relative velocity). guard: run the position guard. guard_margin: distance (m) the guard keeps
     particles from the wall (default: a quarter of the fluid dx). two_way: accumulate fluid forces on
@@ -36,6 +36,8 @@ class MeshBoundary:
         self.closed = mesh.is_closed()
         if require_closed:
             mesh.require_closed(f"the SPH boundary {self.name!r} (inside/outside tests and leak counting)")
+        if guard and not self.closed:
+            mesh.require_closed(f"the position guard of SPH boundary {self.name!r} (pass guard=False for an open wall)")
         mesh.require_nondegenerate()
         self.mesh = mesh
         self.container = bool(container)
