@@ -45,9 +45,11 @@ def check_elements(nodes: np.ndarray, elements: np.ndarray, what: str = "FEM") -
     if elements.size and (elements.min() < 0 or elements.max() >= len(nodes)):
         e = int(np.argwhere((elements < 0) | (elements >= len(nodes)))[0, 0])
         raise InputError(f"{what}: element {e} refers to unknown node ids {elements[e].tolist()} ({len(nodes)} nodes)")
-    for e, row in enumerate(elements):
-        if len(set(row.tolist())) != len(row):
-            raise MeshError(f"{what}: element {e} repeats a node: {row.tolist()}")
+    srt = np.sort(elements, axis=1)
+    rep = np.flatnonzero((srt[:, 1:] == srt[:, :-1]).any(axis=1))
+    if len(rep):
+        e = int(rep[0])
+        raise MeshError(f"{what}: element {e} repeats a node: {elements[e].tolist()}")
     return nodes, elements.astype(np.int32)
 
 
