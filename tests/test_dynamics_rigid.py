@@ -175,3 +175,24 @@ def test_bad_rigid_input():
     open_mesh = TriMesh(np.eye(3), np.array([[0, 1, 2]]), name="tri")
     with pytest.raises(InputError, match="closed"):
         b.add_body(mesh=open_mesh, density=1000.0)
+
+
+def test_revolute_limit_stops_a_falling_pendulum(wp):
+    """A horizontal pendulum released under gravity swings down to a 0.6 rad stop and rests on it."""
+    b = ModelBuilder(gravity=(0, 0, -9.81))
+    b.add_body(mass=1.0, inertia=np.eye(3) * 1e-4, position=(0.5, 0, 0))
+    b.add_joint("revolute", 0, -1, anchor=(0, 0, 0), axis=(0, -1, 0), limits=(-0.6, 0.6))
+    model = b.finalize("cpu")
+    s = model.state()
+    solver = ImplicitEulerSolver(model)
+    worst = 0.0
+    for _ in range(400):
+        solver.step(s, s, model.control(), 2e-3)
+        worst = max(worst, np.arctan2(-s.body_q[0, 2], s.body_q[0, 0]))
+    angle = np.arctan2(-s.body_q[0, 2], s.body_q[0, 0])  # rotation about -y takes +x towards -z
+    assert worst < 0.6 + 1e-6
+    assert angle == pytest.approx(0.6, abs=1e-6)
+    assert np.linalg.norm(s.body_q[0, :3]) == pytest.approx(0.5, abs=1e-9)
+    assert abs(s.body_qd[0, 4]) < 1e-6  # at rest on the stop
+    with pytest.raises(InputError, match="limits"):
+        b.add_joint("spherical", 0, -1, anchor=(0, 0, 0), limits=(-1, 1))

@@ -277,9 +277,17 @@ class ModelBuilder:
             raise InputError(f"{what}: unknown body index {b} ({len(self._bodies)} bodies)")
         return int(b)
 
-    def add_joint(self, kind: str, body_a: int, body_b: int = -1, *, anchor, axis=(0, 0, 1)) -> int:
+    def add_joint(self, kind: str, body_a: int, body_b: int = -1, *, anchor, axis=(0, 0, 1), limits=None) -> int:
         """Joint between ``body_a`` and ``body_b`` (-1 = world) at the world point ``anchor`` (m).
-        ``axis``: hinge axis (revolute) or plane normal (planar), world, at the current pose."""
+        ``axis``: hinge axis (revolute) or plane normal (planar), world, at the current pose.
+        ``limits``: (lower, upper) revolute angle (rad) about the axis, 0 at the current pose."""
+        if limits is not None:
+            if kind != "revolute":
+                raise InputError(f"{kind} joint: only revolute joints take limits")
+            lo, hi = (float(v) for v in limits)
+            if not lo <= 0.0 <= hi:
+                raise InputError(f"revolute limits {limits} must satisfy lower <= 0 <= upper (0 = current pose)")
+            limits = (lo, hi)
         if kind not in JOINT_KINDS:
             raise InputError(f"joint kind must be one of {JOINT_KINDS}, got {kind!r}")
         a = self._check_body(body_a, f"{kind} joint", allow_world=False)
@@ -288,7 +296,7 @@ class ModelBuilder:
         if np.linalg.norm(axis) == 0:
             raise InputError(f"{kind} joint: axis must be non-zero")
         self._joints.append(dict(kind=kind, a=a, b=b, anchor=np.asarray(anchor, float).reshape(3),
-                                 axis=axis / np.linalg.norm(axis)))
+                                 axis=axis / np.linalg.norm(axis), limits=limits))
         return len(self._joints) - 1
 
     # ---------------- attachments ----------------
@@ -514,7 +522,7 @@ class ModelBuilder:
             a, b = j["a"], j["b"]
             Ba = self._bodies[a]
             Ra = quat_to_matrix(Ba.quat)
-            ja = dict(kind=j["kind"], a=a, b=b)
+            ja = dict(kind=j["kind"], a=a, b=b, limits=j["limits"])
             ja["ra"] = Ra.T @ (j["anchor"] - Ba.position)
             ja["axis_a"] = Ra.T @ j["axis"]
             if b >= 0:

@@ -436,6 +436,37 @@ class ImplicitEulerSolver:
             return None, None
         return sp.csr_matrix(np.array(rows)), np.array(phis)
 
+    def _joint_angle(self, j, bq):
+        """Revolute angle θ (rad) of body a relative to b about the hinge axis, 0 at the build pose."""
+        b = j["b"]
+        qb = bq[b] if b >= 0 else np.array([0, 0, 0, 1.0])
+        e = quat_log(quat_mul(quat_mul(bq[j["a"]], j["qrel"]), qb * np.array([-1, -1, -1, 1.0])))
+        return float(e @ (quat_to_matrix(bq[j["a"]]) @ j["axis_a"]))
+
+    def _limit_row(self, j, bq):
+        row = np.zeros(self.ndof)
+        axis = quat_to_matrix(bq[j["a"]]) @ j["axis_a"]
+        row[self._body_dofs(j["a"])[3:]] = axis
+        if j["b"] >= 0:
+            row[self._body_dofs(j["b"])[3:]] = -axis
+        return row
+
+    def _violated_limits(self, bq, theta_rate=None, h=0.0):
+        """[(joint, row, limit value, θ)] for revolute limits exceeded at θ + h θ̇ (θ̇ from theta_rate(row))."""
+        out = []
+        for j in self.model.joints:
+            lim = j.get("limits")
+            if j["kind"] != "revolute" or lim is None:
+                continue
+            th = self._joint_angle(j, bq)
+            row = self._limit_row(j, bq)
+            pred = th + (h * theta_rate(row) if theta_rate is not None else 0.0)
+            if pred > lim[1] + 1e-12:
+                out.append((j, row, lim[1], th))
+            elif pred < lim[0] - 1e-12:
+                out.append((j, row, lim[0], th))
+        return out
+
     def _project_positions(self, bp, bq):
         m = self.model
         if not m.joints:
@@ -448,6 +479,10 @@ class ImplicitEulerSolver:
             Wblocks[b] = (1.0 / m.bodies[b].mass, np.linalg.inv(Iw))
         for _ in range(self.projection_iterations):
             G, phi = self._joint_rows(bp, bq)
+            lim = self._violated_limits(bq)
+            if lim:
+                G = sp.vstack([G, sp.csr_matrix(np.array([r for _, r, _, _ in lim]))])
+                phi = np.concatenate([phi, [th - v for _, _, v, th in lim]])
             if np.abs(phi).max() < 1e-12:
                 break
             G = G.toarray()
@@ -655,9 +690,24 @@ class ImplicitEulerSolver:
         Ared = self._reduce(A, P)
         G, _ = self._joint_rows(bp, bq)
         dyn_bodies = [b for b in np.flatnonzero(self.dyn)]
+        self._constraint_targets = None
         solve = self._make_solver(Ared, None if G is None else G @ P, G, ub)
+        u_full = self._gyro_solves(solve, rhs, A, P, ub, s_in, u_n, Iw_n, dyn_bodies, h)
+        if G is not None:
+            lim = self._violated_limits(bq, theta_rate=lambda row: row @ u_full, h=h)
+            if lim:  # speculative unilateral limits: stop exactly at the limit this step
+                G = sp.vstack([G, sp.csr_matrix(np.array([r for _, r, _, _ in lim]))]).tocsr()
+                self._constraint_targets = np.concatenate([np.zeros(G.shape[0] - len(lim)),
+                                                           [(v - th) / h for _, _, v, th in lim]])
+                solve = self._make_solver(Ared, G @ P, G, ub)
+                self._constraint_targets = None
+                u_full = self._gyro_solves(solve, rhs, A, P, ub, s_in, u_n, Iw_n, dyn_bodies, h)
         if self.refactor_every > 1:
             self._frozen = (A, P, solve, step)
+        return u_full
+
+    def _gyro_solves(self, solve, rhs, A, P, ub, s_in, u_n, Iw_n, dyn_bodies, h):
+        m = self.model
         u_full = None
         omega = {b: u_n[self._body_dofs(b)[3:]] for b in dyn_bodies}
         for g in range(max(1, self.gyro_iterations if dyn_bodies else 1)):
@@ -681,6 +731,9 @@ class ImplicitEulerSolver:
             K = sp.bmat([[Ared, Gred.T], [Gred, None]], format="csc")
             lu = spla.splu(K)
             cr = -(G @ ub)
+            targets = getattr(self, "_constraint_targets", None)
+            if targets is not None:
+                cr = cr + targets
 
             def solve(rr):
                 return lu.solve(np.concatenate([rr, cr]))[: self.nred]
