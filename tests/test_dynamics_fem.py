@@ -174,3 +174,18 @@ def test_bad_elements_are_refused_naming_the_element():
         element_quadrature(X, np.array([[0, 1, 1, 2]]))
     with pytest.raises(InputError, match="shape"):
         element_quadrature(X, np.array([[0, 1, 2]]))
+
+
+@pytest.mark.parametrize("mode", ["lumped", "consistent"])
+def test_free_block_falls_with_g_and_keeps_its_shape(wp, mode):
+    """Uniform translation gives no elastic force: backward Euler gives v = n h g exactly, any mass matrix."""
+    X, el = box_tet_mesh((2, 1, 1), (0.2, 0.1, 0.1))
+    b = ModelBuilder(gravity=(0, 0, -9.81))
+    b.add_fem(X, el, NeoHookeanMaterial(mu=1e4, kappa=1e5), density=900.0, mass=mode, rayleigh=(0.0, 0.01))
+    model = b.finalize("cpu", scalar="float64")
+    s = model.state()
+    solver = ImplicitEulerSolver(model)
+    for _ in range(10):
+        solver.step(s, s, model.control(), 0.01)
+    assert np.allclose(s.node_qd, [0, 0, -9.81 * 0.1], rtol=0, atol=1e-9)
+    assert np.abs((s.node_q - s.node_q[0]) - (X - X[0])).max() < 1e-10
