@@ -413,3 +413,59 @@ def cg_shift_scalars(scal: wp.array(dtype=float)):
     scal[1] = 0.0
     scal[2] = 0.0
     scal[3] = scal[3] + 1.0
+
+
+# ---- device-side assembly of the reduced system (FEM nodes, world-fixed attachments only) ----
+
+
+@wp.kernel
+def scatter_stiffness_csr(
+    k_elem: wp.array(dtype=wp.mat33), trip_map: wp.array(dtype=wp.int32), coef: wp.array(dtype=float),
+    nblk: int, data: wp.array(dtype=float),
+):
+    """data[trip_map[9t + 3i + j]] += coef[e] K_t[i, j] for every element block t (e = t // nblk);
+    map entries < 0 (fixed dofs) are skipped."""
+    t = wp.tid()
+    K = k_elem[t]
+    c = coef[t // nblk]
+    for i in range(3):
+        for j in range(3):
+            idx = trip_map[9 * t + 3 * i + j]
+            if idx >= 0:
+                wp.atomic_add(data, idx, c * K[i, j])
+
+
+@wp.kernel
+def reduced_rhs(
+    free_dofs: wp.array(dtype=wp.int32), mass: wp.array(dtype=float), u_n: wp.array(dtype=float),
+    f_nodes: wp.array(dtype=wp.vec3), g: wp.vec3, h: float, rhs: wp.array(dtype=float),
+):
+    """rhs_r = m_d u_d + h (f_d + m_d g_d) for reduced dof r = free dof d (lumped mass, kg)."""
+    r = wp.tid()
+    d = free_dofs[r]
+    fd = f_nodes[d // 3]
+    rhs[r] = mass[d] * u_n[d] + h * (fd[d % 3] + mass[d] * g[d % 3])
+
+
+@wp.kernel
+def scatter_reduced(free_dofs: wp.array(dtype=wp.int32), ured: wp.array(dtype=float), u: wp.array(dtype=float)):
+    """u[free_dofs[r]] = ured[r] (u zeroed before: fixed dofs stay 0)."""
+    r = wp.tid()
+    u[free_dofs[r]] = ured[r]
+
+
+@wp.kernel
+def diag_block_inverse(
+    indptr: wp.array(dtype=wp.int32), indices: wp.array(dtype=wp.int32), data: wp.array(dtype=float),
+    out: wp.array(dtype=wp.mat33),
+):
+    """Inverse of the 3×3 diagonal block i (rows/cols 3i..3i+2) of a CSR matrix."""
+    i = wp.tid()
+    B = wp.mat33()
+    for a in range(3):
+        row = 3 * i + a
+        for k in range(indptr[row], indptr[row + 1]):
+            c = indices[k]
+            if c >= 3 * i and c < 3 * i + 3:
+                B[a, c - 3 * i] = data[k]
+    out[i] = wp.inverse(B)

@@ -139,3 +139,26 @@ def test_frozen_factorisation_stays_close_to_full_newton(wp):
     assert errs[1] < 0.5 * errs[0] and errs[0] < 0.05 * moved
     with pytest.raises(InputError, match="refactor_every"):
         ImplicitEulerSolver(model, refactor_every=0)
+
+
+def test_device_assembly_matches_host_assembly(wp):
+    """The device-side assembly + PCG path (what runs on CUDA) against the host SciPy path, on the CPU."""
+    X, el = box_hex_mesh((6, 2, 2), (0.3, 0.05, 0.05))
+    b = ModelBuilder(gravity=(0, 0, -9.81))
+    fem = b.add_fem(X, el, MooneyRivlinMaterial(C10=5000, C20=500, kappa=50000), density=1000.0, rayleigh=(2.0, 0.01))
+    b.fix_nodes(np.flatnonzero(X[:, 0] < 1e-9))
+    b.add_bundle(fem, np.arange(12), (1, 0, 0), max_stress=1e4)
+    model = b.finalize("cpu")
+    s_host, s_dev = model.state(), model.state()
+    c = model.control()
+    c.bundle_activation[0] = 0.5
+    host = ImplicitEulerSolver(model)
+    dev = ImplicitEulerSolver(model, linear_solver="cg", assembly="device", cg_rtol=1e-6)
+    for _ in range(5):
+        host.step(s_host, s_host, c, 0.01)
+        dev.step(s_dev, s_dev, c, 0.01)
+    moved = np.abs(s_host.node_q - X).max()
+    assert moved > 1e-3
+    assert np.abs(s_dev.node_q - s_host.node_q).max() < 1e-4 * moved
+    with pytest.raises(InputError):
+        ImplicitEulerSolver(model, assembly="device")  # needs the CG solver

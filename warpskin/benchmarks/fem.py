@@ -4,7 +4,8 @@ Rows:
 * ``elements``: Mooney–Rivlin force + tangent stiffness of m elements (Warp kernel, float32) next to a
   vectorised NumPy float64 implementation of the same formulas (ratio and max relative difference);
 * ``direct``: SuperLU (COLAMD) vs symmetric-mode SuperLU (MMD(AᵀA+A)) factor + solve of one step's matrix;
-* ``step``: one implicit step (direct on CPU sizes that fit, Warp PCG on any device) for 10³–10⁵ nodes;
+* ``step``: one implicit step for 10³–10⁵ nodes: direct (CPU sizes that fit), Warp PCG with host (SciPy)
+  assembly (CPU), and Warp PCG with device assembly (element kernels → CSR scatter → PCG all on the device);
 * ``tongue-size``: a 990-node, 720-hex Mooney–Rivlin block (h = 10 ms; the ArtiSynth tongue is 946 nodes,
   740 hexes), full Newton step and frozen factorisation (refactor every 20 steps), against real time.
 """
@@ -181,8 +182,13 @@ def main(args) -> int:
         if not device.is_cuda and ndof <= 12000:
             t, _ = _time_steps(model, 2)
             rows.append(dict(case="step-direct", size=model.node_count, ms=t * 1e3))
-        t, solver = _time_steps(model, 2, linear_solver="cg", cg_rtol=1e-5)
-        rows.append(dict(case="step-cg", size=model.node_count, ms=t * 1e3, cg_iterations=solver.last_cg_iterations))
+        if not device.is_cuda:
+            t, solver = _time_steps(model, 2, linear_solver="cg", cg_rtol=1e-5)
+            rows.append(dict(case="step-cg-host-assembly", size=model.node_count, ms=t * 1e3,
+                             cg_iterations=solver.last_cg_iterations))
+        t, solver = _time_steps(model, 2, linear_solver="cg", cg_rtol=1e-5, assembly="device")
+        rows.append(dict(case="step-cg-device-assembly", size=model.node_count, ms=t * 1e3,
+                         cg_iterations=solver.last_cg_iterations))
     if not device.is_cuda:
         model = _fem_model(0, device, tongue=True)
         for every in (1, 20):

@@ -49,9 +49,14 @@ class WarpCG:
     def solve(self, b: np.ndarray, x0: np.ndarray | None = None, *, rtol: float = 1e-6, max_iter: int = 2000):
         """Solve A x = b (float32 on the device); returns x (float64 host copy). Stops when
         √(r·M⁻¹r) ≤ rtol √(b·M⁻¹b) or after max_iter iterations (rounded up to check_every)."""
-        wp, kf, dev, n = self.wp, self.kf, self.device, self.n
         self.b.assign(np.asarray(b, dtype=np.float32))
-        self.x.assign(np.zeros(n, np.float32) if x0 is None else np.asarray(x0, dtype=np.float32))
+        self.x.assign(np.zeros(self.n, np.float32) if x0 is None else np.asarray(x0, dtype=np.float32))
+        self.solve_device(rtol=rtol, max_iter=max_iter)
+        return self.x.numpy().astype(np.float64)
+
+    def solve_device(self, *, rtol: float = 1e-6, max_iter: int = 2000):
+        """Solve with ``self.b``, ``self.data``/``self.inv_blocks`` and the start ``self.x`` already on the device."""
+        wp, kf, dev, n = self.wp, self.kf, self.device, self.n
         wp.launch(kf.csr_mv, n, inputs=[self.indptr, self.indices, self.data, self.x], outputs=[self.ap], device=dev)
         wp.launch(kf.residual, n, inputs=[self.b, self.ap], outputs=[self.r], device=dev)
         wp.launch(kf.block_jacobi_apply, n // 3, inputs=[self.inv_blocks, self.r], outputs=[self.z], device=dev)
@@ -77,4 +82,3 @@ class WarpCG:
             s = self.scal.numpy()
         self.iterations = it
         self.residual = float(np.sqrt(max(s[0], 0.0) / bref)) if bref > 0 else 0.0
-        return self.x.numpy().astype(np.float64)

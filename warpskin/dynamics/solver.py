@@ -33,7 +33,7 @@ class ImplicitEulerSolver:
     def __init__(self, model, *, linear_solver: str = "direct", direct_method: str = "splu-sym",
                  newton_iterations: int = 1, gyro_iterations: int = 4, projection_iterations: int = 4,
                  cg_rtol: float = 1e-6, cg_max_iter: int = 5000, check_inversion: bool = True,
-                 refactor_every: int = 1):
+                 refactor_every: int = 1, assembly: str = "host"):
         if linear_solver not in ("direct", "cg"):
             raise InputError(f"linear_solver must be 'direct' or 'cg', got {linear_solver!r}")
         if direct_method not in ("splu-sym", "superlu"):
@@ -48,6 +48,11 @@ class ImplicitEulerSolver:
             raise InputError("refactor_every > 1 (frozen system matrix) is only for models without dynamic bodies"
                              " or joints")
         self.refactor_every = int(refactor_every)
+        if assembly not in ("host", "device"):
+            raise InputError(f"assembly must be 'host' or 'device', got {assembly!r}")
+        if assembly == "device" and (linear_solver != "cg" or newton_iterations != 1 or refactor_every != 1):
+            raise InputError("assembly='device' needs linear_solver='cg', newton_iterations=1, refactor_every=1")
+        self.assembly = assembly
         self._frozen = None  # (A, P, solve, step) of the last factorisation
         self.model = model
         self.linear_solver, self.direct_method = linear_solver, direct_method
@@ -67,6 +72,11 @@ class ImplicitEulerSolver:
         self._build_patterns()
         self._build_reduction_static()
         self._cg = None
+        self._device_step = None
+        if assembly == "device":
+            from .device_step import DeviceFemStep
+
+            self._device_step = DeviceFemStep(model, rtol=cg_rtol, max_iter=cg_max_iter)
         self.timings = {}
         self.last_cg_iterations = 0
 
@@ -557,6 +567,16 @@ class ImplicitEulerSolver:
         h = float(dt)
         if not h > 0:
             raise InputError(f"time step must be > 0 s, got {dt}")
+        if self._device_step is not None:
+            if m.fibre_sets:
+                act = np.asarray(control.bundle_activation, dtype=np.float64)
+                if len(m.exciter_names):
+                    act = act + m.exciter_gains @ np.asarray(control.exciter_activation, dtype=np.float64)
+                for fs, a in zip(m.fibre_sets, np.clip(act, 0.0, 1.0)):
+                    fs.act.fill_(float(a))
+            self._device_step.step(state_in, state_out, h)
+            self.last_cg_iterations = self._device_step.iterations
+            return
         s_in = state_in
         step = s_in.step
         t1 = s_in.time + h
