@@ -375,9 +375,15 @@ def copy_scalar(src: wp.array(dtype=float), dst: wp.array(dtype=float)):
 
 
 @wp.kernel
-def dot_accumulate(a: wp.array(dtype=float), b: wp.array(dtype=float), out: wp.array(dtype=float), slot: int):
-    i = wp.tid()
-    wp.atomic_add(out, slot, a[i] * b[i])
+def dot_accumulate(
+    a: wp.array(dtype=float), b: wp.array(dtype=float), out: wp.array(dtype=float), slot: int, n: int, stride: int
+):
+    """out[slot] += a·b: thread t sums a[i] b[i] for i = t, t + stride, … (coalesced), one atomic per thread."""
+    t = wp.tid()
+    s = float(0.0)
+    for i in range(t, n, stride):
+        s += a[i] * b[i]
+    wp.atomic_add(out, slot, s)
 
 
 @wp.kernel

@@ -29,6 +29,8 @@ class WarpCG:
         self.check_every = max(1, int(check_every))
         self.graph = None
         self.iterations = 0
+        # dot products: enough threads to fill a GPU, few atomics; one thread per 256 entries on the CPU
+        self.dot_threads = max(1, min(n, 4096)) if device.is_cuda else max(1, n // 256)
 
     def set_matrix(self, data: np.ndarray, diag_blocks: np.ndarray):
         """Values (nnz,) of the CSR and its 3×3 diagonal blocks (n/3, 3, 3)."""
@@ -39,10 +41,10 @@ class WarpCG:
         wp, kf, dev, n = self.wp, self.kf, self.device, self.n
         for _ in range(self.check_every):
             wp.launch(kf.csr_mv, n, inputs=[self.indptr, self.indices, self.data, self.p], outputs=[self.ap], device=dev)
-            wp.launch(kf.dot_accumulate, n, inputs=[self.p, self.ap, self.scal, 1], device=dev)
+            wp.launch(kf.dot_accumulate, self.dot_threads, inputs=[self.p, self.ap, self.scal, 1, n, self.dot_threads], device=dev)
             wp.launch(kf.cg_update_xr, n, inputs=[self.scal, self.p, self.ap, self.x, self.r], device=dev)
             wp.launch(kf.block_jacobi_apply, n // 3, inputs=[self.inv_blocks, self.r], outputs=[self.z], device=dev)
-            wp.launch(kf.dot_accumulate, n, inputs=[self.r, self.z, self.scal, 2], device=dev)
+            wp.launch(kf.dot_accumulate, self.dot_threads, inputs=[self.r, self.z, self.scal, 2, n, self.dot_threads], device=dev)
             wp.launch(kf.cg_update_p, n, inputs=[self.scal, self.z, self.p], device=dev)
             wp.launch(kf.cg_shift_scalars, 1, inputs=[self.scal], device=dev)
 
@@ -62,7 +64,7 @@ class WarpCG:
         wp.launch(kf.block_jacobi_apply, n // 3, inputs=[self.inv_blocks, self.r], outputs=[self.z], device=dev)
         wp.copy(self.p, self.z)
         self.scal.zero_()
-        wp.launch(kf.dot_accumulate, n, inputs=[self.r, self.z, self.scal, 2], device=dev)
+        wp.launch(kf.dot_accumulate, self.dot_threads, inputs=[self.r, self.z, self.scal, 2, n, self.dot_threads], device=dev)
         wp.launch(kf.cg_shift_scalars, 1, inputs=[self.scal], device=dev)
         # reference: preconditioned norm of b
         wp.launch(kf.block_jacobi_apply, n // 3, inputs=[self.inv_blocks, self.b], outputs=[self.z], device=dev)
