@@ -40,11 +40,15 @@ class WarpCG:
     def _iterate(self):
         wp, kf, dev, n = self.wp, self.kf, self.device, self.n
         for _ in range(self.check_every):
-            wp.launch(kf.csr_mv, n, inputs=[self.indptr, self.indices, self.data, self.p], outputs=[self.ap], device=dev)
-            wp.launch(kf.dot_accumulate, self.dot_threads, inputs=[self.p, self.ap, self.scal, 1, n, self.dot_threads], device=dev)
+            wp.launch(kf.csr_mv, n, inputs=[self.indptr, self.indices, self.data, self.p], outputs=[self.ap],
+                      device=dev)
+            wp.launch(kf.dot_accumulate, self.dot_threads,
+                      inputs=[self.p, self.ap, self.scal, 1, n, self.dot_threads], device=dev)
             wp.launch(kf.cg_update_xr, n, inputs=[self.scal, self.p, self.ap, self.x, self.r], device=dev)
-            wp.launch(kf.block_jacobi_apply, n // 3, inputs=[self.inv_blocks, self.r], outputs=[self.z], device=dev)
-            wp.launch(kf.dot_accumulate, self.dot_threads, inputs=[self.r, self.z, self.scal, 2, n, self.dot_threads], device=dev)
+            wp.launch(kf.block_jacobi_apply, n // 3, inputs=[self.inv_blocks, self.r], outputs=[self.z],
+                      device=dev)
+            wp.launch(kf.dot_accumulate, self.dot_threads,
+                      inputs=[self.r, self.z, self.scal, 2, n, self.dot_threads], device=dev)
             wp.launch(kf.cg_update_p, n, inputs=[self.scal, self.z, self.p], device=dev)
             wp.launch(kf.cg_shift_scalars, 1, inputs=[self.scal], device=dev)
 
@@ -64,7 +68,8 @@ class WarpCG:
         wp.launch(kf.block_jacobi_apply, n // 3, inputs=[self.inv_blocks, self.r], outputs=[self.z], device=dev)
         wp.copy(self.p, self.z)
         self.scal.zero_()
-        wp.launch(kf.dot_accumulate, self.dot_threads, inputs=[self.r, self.z, self.scal, 2, n, self.dot_threads], device=dev)
+        wp.launch(kf.dot_accumulate, self.dot_threads,
+                  inputs=[self.r, self.z, self.scal, 2, n, self.dot_threads], device=dev)
         wp.launch(kf.cg_shift_scalars, 1, inputs=[self.scal], device=dev)
         # reference: preconditioned norm of b
         wp.launch(kf.block_jacobi_apply, n // 3, inputs=[self.inv_blocks, self.b], outputs=[self.z], device=dev)
