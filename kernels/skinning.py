@@ -148,9 +148,18 @@ def skinning_kernels(scalar=wp.float32):
         dq_r[k] = r
         dq_d[k] = half * pure(t) * r
 
+    @wp.func(module=module)
+    def conn_range(v: int, stride: int, start: wp.array(dtype=wp.int32)):
+        # connections of vertex v: a fixed stride when every vertex has the same count, else CSR
+        c0 = v * stride
+        c1 = c0 + stride
+        if stride == 0:
+            c0 = start[v]
+            c1 = start[v + 1]
+        return c0, c1
+
     @wp.kernel(module=module)
-    def skin_positions(
-        mode: int,
+    def skin_positions_linear(
         stride: int,
         p0: wp.array(dtype=vec3),
         start: wp.array(dtype=wp.int32),
@@ -158,60 +167,72 @@ def skinning_kernels(scalar=wp.float32):
         weight: wp.array(dtype=scalar),
         dR: wp.array(dtype=mat33),
         dt: wp.array(dtype=vec3),
+        x_pts: wp.array(dtype=vec3),
+        X_pts: wp.array(dtype=vec3),
+        out: wp.array(dtype=vec3),
+    ):
+        """Skin vertex positions with linear frame blending (eq. 3 of Stavness et al. 2014).
+
+        ``stride`` > 0 says every vertex has exactly that many connections (``start`` is then not
+        read, which saves a dependent load per vertex); 0 uses the CSR offsets.
+        """
+        v = wp.tid()
+        c0, c1 = conn_range(v, stride, start)
+        p = p0[v]
+        acc = p
+        for c in range(c0, c1):
+            m = conn[c]
+            w = weight[c]
+            if m < 0:
+                j = -1 - m
+                acc = acc + w * (x_pts[j] - X_pts[j])
+            else:
+                acc = acc + w * (dR[m] @ p + dt[m] - p)
+        out[v] = acc
+
+    @wp.kernel(module=module)
+    def skin_positions_dq(
+        stride: int,
+        p0: wp.array(dtype=vec3),
+        start: wp.array(dtype=wp.int32),
+        conn: wp.array(dtype=wp.int32),
+        weight: wp.array(dtype=scalar),
         dq_r: wp.array(dtype=quat),
         dq_d: wp.array(dtype=quat),
         x_pts: wp.array(dtype=vec3),
         X_pts: wp.array(dtype=vec3),
         out: wp.array(dtype=vec3),
     ):
-        """Skin vertex positions (eq. 3 of Stavness et al. 2014).
-
-        ``stride`` > 0 says every vertex has exactly that many connections (``start`` is then not
-        read, which saves a dependent load per vertex); 0 uses the CSR offsets.
-        """
+        """Skin vertex positions with dual-quaternion frame blending, in one pass over the connections:
+        points add their displacement, frames their sign-consistent dual quaternion."""
         v = wp.tid()
-        c0 = v * stride
-        c1 = c0 + stride
-        if stride == 0:
-            c0 = start[v]
-            c1 = start[v + 1]
+        c0, c1 = conn_range(v, stride, start)
         p = p0[v]
         acc = p
-        if mode == 0:
-            for c in range(c0, c1):
-                m = conn[c]
-                w = weight[c]
-                if m < 0:
-                    j = -1 - m
-                    acc = acc + w * (x_pts[j] - X_pts[j])
-                else:
-                    acc = acc + w * (dR[m] @ p + dt[m] - p)
-        else:
-            # one pass: points add their displacement, frames their sign-consistent dual quaternion
-            r = quat(zero, zero, zero, zero)
-            d = quat(zero, zero, zero, zero)
-            W = zero
-            pivot = quat(zero, zero, zero, scalar(1.0))
-            have_pivot = int(0)
-            for c in range(c0, c1):
-                m = conn[c]
-                w = weight[c]
-                if m < 0:
-                    j = -1 - m
-                    acc = acc + w * (x_pts[j] - X_pts[j])
-                else:
-                    q = dq_r[m]
-                    if have_pivot == 0:
-                        pivot = q
-                        have_pivot = 1
-                    s = w
-                    if qdot(q, pivot) < zero:
-                        s = -w
-                    r = r + s * q
-                    d = d + s * dq_d[m]
-                    W = W + w
-            if W > zero:
-                acc = acc + W * (dq_apply(r, d, p) - p)
+        r = quat(zero, zero, zero, zero)
+        d = quat(zero, zero, zero, zero)
+        W = zero
+        pivot = quat(zero, zero, zero, scalar(1.0))
+        have_pivot = int(0)
+        for c in range(c0, c1):
+            m = conn[c]
+            w = weight[c]
+            if m < 0:
+                j = -1 - m
+                acc = acc + w * (x_pts[j] - X_pts[j])
+            else:
+                q = dq_r[m]
+                if have_pivot == 0:
+                    pivot = q
+                    have_pivot = 1
+                s = w
+                if qdot(q, pivot) < zero:
+                    s = -w
+                r = r + s * q
+                d = d + s * dq_d[m]
+                W = W + w
+        if W > zero:
+            acc = acc + W * (dq_apply(r, d, p) - p)
         out[v] = acc
 
     @wp.func(module=module)
@@ -382,7 +403,8 @@ def skinning_kernels(scalar=wp.float32):
     K.scalar = scalar
     K.vec3, K.vec6, K.quat, K.mat33, K.transform = vec3, vec6, quat, mat33, transform
     K.frame_deltas = frame_deltas
-    K.skin_positions = skin_positions
+    K.skin_positions_linear = skin_positions_linear
+    K.skin_positions_dq = skin_positions_dq
     K.skin_blocks = skin_blocks
     K.skin_velocities = skin_velocities
     K.skin_scatter = skin_scatter

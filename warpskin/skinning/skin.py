@@ -177,8 +177,13 @@ class Skin:
     def launch_positions(self, out):
         """Skin positions into the Warp array ``out`` (V vec3) from the current masters (capturable)."""
         wp = init_warp()
-        c = self._common()
-        wp.launch(self.K.skin_positions, self.num_vertices, inputs=[c[0], self._stride, *c[1:], self._x, self._X], outputs=[out], device=self.device)
+        common = [self._stride, self._p0, self._start, self._conn, self._weight]
+        if self.mode == 0:
+            wp.launch(self.K.skin_positions_linear, self.num_vertices, inputs=[*common, self._dR, self._dt, self._x, self._X],
+                      outputs=[out], device=self.device)
+        else:
+            wp.launch(self.K.skin_positions_dq, self.num_vertices, inputs=[*common, self._dq_r, self._dq_d, self._x, self._X],
+                      outputs=[out], device=self.device)
         return out
 
     def positions(self, frame_poses=None, points=None, *, out=None):
