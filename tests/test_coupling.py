@@ -157,7 +157,8 @@ def test_ball_pressed_into_skin_pushes_fem_and_body(wp):
     r = 0.03
     z0 = 0.055 + r + 0.0005
     speed = 0.05
-    ball = b.add_body(kind="kinematic", path=lambda t: ((0.0, 0.0, z0 - speed * t), (0.0, 0.0, 0.0, 1.0)), position=(0.0, 0.0, z0), name="ball")
+    # the kinematic ball starts where its path starts (no position given)
+    ball = b.add_body(kind="kinematic", path=lambda t: ((0.0, 0.0, z0 - speed * t), (0.0, 0.0, 0.0, 1.0)), name="ball")
     model = b.finalize("cpu", scalar="float64")
     skin = ModelSkin(model, grid_box((0.11, 0.055, 0.055), divisions=6), bodies=[body], body_meshes=[body_mesh], fems=[fem],
                      max_influences=2, name="skin")
@@ -234,6 +235,8 @@ def test_spring_on_a_skin_marker_equals_the_same_spring_on_the_node(wp):
         plain.step(b2, b2, cb, 0.01)
     assert np.abs(a.node_q - model_a.node_rest).max() > 1e-3  # it moved
     assert np.allclose(a.node_q, b2.node_q, atol=1e-10, rtol=0) and np.allclose(a.node_qd, b2.node_qd, atol=1e-8, rtol=0)
+    with pytest.raises(InputError, match="refactor_every=1"):
+        CoupledSolver(model_a, skins=[skin], skin_springs=[spring], refactor_every=5)
     with pytest.raises(InputError, match="no marker 3"):
         CoupledSolver(model_a, skins=[skin], skin_springs=[SkinSpring("skin", 3, ("world", anchor), stiffness=1.0)])
 

@@ -216,6 +216,9 @@ class CoupledSolver(ImplicitEulerSolver):
         super().__init__(model, **kwargs)
         self.skins = {s.name: s for s in skins}
         self.skin_springs = list(skin_springs)
+        if (contact_pairs or skin_springs) and getattr(self, "refactor_every", 1) > 1:
+            raise InputError("contacts and skin springs change the system every step: use refactor_every=1 "
+                             "(a frozen factorisation would skip them between refactorisations)")
         self._check_springs()
         self.contact_pairs = list(contact_pairs)
         for a, b in self.contact_pairs:

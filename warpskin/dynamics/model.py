@@ -264,6 +264,11 @@ class ModelBuilder:
                 raise InputError(f"kinematic body {name!r} needs a path (KinematicPath or function t -> (p, q))")
             if not isinstance(path, KinematicPath):
                 path = KinematicPath(path)
+        if kind == BODY_KINEMATIC and position is None and mesh is None:
+            # a kinematic body starts where its path says, not at the origin
+            p0, q0 = path.pose(0.0)
+            position = np.asarray(p0, dtype=np.float64)
+            q = quat_normalize(q0)
         pos = np.zeros(3) if position is None else np.asarray(position, dtype=np.float64).reshape(3)
         self._bodies.append(_Body(name, float(mass), inertia, pos, q, np.asarray(velocity, float).reshape(3),
                                   np.asarray(angular_velocity, float).reshape(3), kind, path,
