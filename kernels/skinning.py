@@ -158,6 +158,57 @@ def skinning_kernels(scalar=wp.float32):
             c1 = start[v + 1]
         return c0, c1
 
+    @wp.func(module=module)
+    def lbs_term(
+        m: wp.int32,
+        w: scalar,
+        p: vec3,
+        dR: wp.array(dtype=mat33),
+        dt: wp.array(dtype=vec3),
+        x_pts: wp.array(dtype=vec3),
+        X_pts: wp.array(dtype=vec3),
+    ):
+        # one connection's displacement with linear blending: w (ΔT p0 − p0) or w (x_j − X_j)
+        if m < 0:
+            j = -1 - m
+            return w * (x_pts[j] - X_pts[j])
+        return w * (dR[m] @ p + dt[m] - p)
+
+    @wp.func(module=module)
+    def dq_term(
+        m: wp.int32,
+        w: scalar,
+        acc: vec3,
+        r: quat,
+        d: quat,
+        W: scalar,
+        pivot: quat,
+        have_pivot: int,
+        dq_r: wp.array(dtype=quat),
+        dq_d: wp.array(dtype=quat),
+        x_pts: wp.array(dtype=vec3),
+        X_pts: wp.array(dtype=vec3),
+    ):
+        # one connection of the dual-quaternion pass: a point adds its displacement to acc, a frame
+        # its sign-consistent dual quaternion to (r, d); the first frame met is the sign pivot
+        if m < 0:
+            j = -1 - m
+            return acc + w * (x_pts[j] - X_pts[j]), r, d, W, pivot, have_pivot
+        q = dq_r[m]
+        piv = pivot
+        if have_pivot == 0:
+            piv = q
+        s = w
+        if qdot(q, piv) < zero:
+            s = -w
+        return acc, r + s * q, d + s * dq_d[m], W + w, piv, 1
+
+    @wp.func(module=module)
+    def dq_finish(p: vec3, acc: vec3, r: quat, d: quat, W: scalar):
+        if W > zero:
+            return acc + W * (dq_apply(r, d, p) - p)
+        return acc
+
     @wp.kernel(module=module)
     def skin_positions_linear(
         stride: int,
@@ -181,13 +232,31 @@ def skinning_kernels(scalar=wp.float32):
         p = p0[v]
         acc = p
         for c in range(c0, c1):
-            m = conn[c]
-            w = weight[c]
-            if m < 0:
-                j = -1 - m
-                acc = acc + w * (x_pts[j] - X_pts[j])
-            else:
-                acc = acc + w * (dR[m] @ p + dt[m] - p)
+            acc = acc + lbs_term(conn[c], weight[c], p, dR, dt, x_pts, X_pts)
+        out[v] = acc
+
+    vec4 = wp.types.vector(4, scalar)
+
+    @wp.kernel(module=module)
+    def skin_positions_linear4(
+        p0: wp.array(dtype=vec3),
+        conn4: wp.array(dtype=wp.vec4i),
+        weight4: wp.array(dtype=vec4),
+        dR: wp.array(dtype=mat33),
+        dt: wp.array(dtype=vec3),
+        x_pts: wp.array(dtype=vec3),
+        X_pts: wp.array(dtype=vec3),
+        out: wp.array(dtype=vec3),
+    ):
+        """Linear blending for skins with exactly 4 connections per vertex, read as one vec4i of
+        masters and one vec4 of weights per vertex (two 16-byte loads instead of eight 4-byte ones)."""
+        v = wp.tid()
+        p = p0[v]
+        ms = conn4[v]
+        ws = weight4[v]
+        acc = p
+        for k in range(4):
+            acc = acc + lbs_term(ms[k], ws[k], p, dR, dt, x_pts, X_pts)
         out[v] = acc
 
     @wp.kernel(module=module)
@@ -203,11 +272,8 @@ def skinning_kernels(scalar=wp.float32):
         X_pts: wp.array(dtype=vec3),
         out: wp.array(dtype=vec3),
     ):
-        """Skin vertex positions with dual-quaternion frame blending, in one pass over the connections:
-        points add their displacement, frames their sign-consistent dual quaternion.
-
-        This fuses :func:`blend_dq` with the point loop on purpose: two passes measured 17 % slower.
-        """
+        """Skin vertex positions with dual-quaternion frame blending, in one pass over the connections
+        (points and frames together: two passes measured 17 % slower)."""
         v = wp.tid()
         c0, c1 = conn_range(v, stride, start)
         p = p0[v]
@@ -216,27 +282,36 @@ def skinning_kernels(scalar=wp.float32):
         d = quat(zero, zero, zero, zero)
         W = zero
         pivot = quat(zero, zero, zero, scalar(1.0))
-        have_pivot = int(0)
+        have = int(0)
         for c in range(c0, c1):
-            m = conn[c]
-            w = weight[c]
-            if m < 0:
-                j = -1 - m
-                acc = acc + w * (x_pts[j] - X_pts[j])
-            else:
-                q = dq_r[m]
-                if have_pivot == 0:
-                    pivot = q
-                    have_pivot = 1
-                s = w
-                if qdot(q, pivot) < zero:
-                    s = -w
-                r = r + s * q
-                d = d + s * dq_d[m]
-                W = W + w
-        if W > zero:
-            acc = acc + W * (dq_apply(r, d, p) - p)
-        out[v] = acc
+            acc, r, d, W, pivot, have = dq_term(conn[c], weight[c], acc, r, d, W, pivot, have, dq_r, dq_d, x_pts, X_pts)
+        out[v] = dq_finish(p, acc, r, d, W)
+
+    @wp.kernel(module=module)
+    def skin_positions_dq4(
+        p0: wp.array(dtype=vec3),
+        conn4: wp.array(dtype=wp.vec4i),
+        weight4: wp.array(dtype=vec4),
+        dq_r: wp.array(dtype=quat),
+        dq_d: wp.array(dtype=quat),
+        x_pts: wp.array(dtype=vec3),
+        X_pts: wp.array(dtype=vec3),
+        out: wp.array(dtype=vec3),
+    ):
+        """Dual-quaternion blending for skins with exactly 4 connections per vertex (vec4 loads)."""
+        v = wp.tid()
+        ms = conn4[v]
+        ws = weight4[v]
+        p = p0[v]
+        acc = p
+        r = quat(zero, zero, zero, zero)
+        d = quat(zero, zero, zero, zero)
+        W = zero
+        pivot = quat(zero, zero, zero, scalar(1.0))
+        have = int(0)
+        for k in range(4):
+            acc, r, d, W, pivot, have = dq_term(ms[k], ws[k], acc, r, d, W, pivot, have, dq_r, dq_d, x_pts, X_pts)
+        out[v] = dq_finish(p, acc, r, d, W)
 
     @wp.func(module=module)
     def conn_block(
@@ -407,7 +482,10 @@ def skinning_kernels(scalar=wp.float32):
     K.vec3, K.vec6, K.quat, K.mat33, K.transform = vec3, vec6, quat, mat33, transform
     K.frame_deltas = frame_deltas
     K.skin_positions_linear = skin_positions_linear
+    K.skin_positions_linear4 = skin_positions_linear4
+    K.vec4 = vec4
     K.skin_positions_dq = skin_positions_dq
+    K.skin_positions_dq4 = skin_positions_dq4
     K.skin_blocks = skin_blocks
     K.skin_velocities = skin_velocities
     K.skin_scatter = skin_scatter

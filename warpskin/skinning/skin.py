@@ -93,11 +93,17 @@ class Skin:
         self.frame_rest_poses = T0
         self.point_rest_positions = X
         K, dev, s = self.K, self.device, self.np_dtype
+        s_dtype = s
         self._p0 = wp.array(p0.astype(s), dtype=K.vec3, device=dev)
         self._start = wp.array(weights.start, dtype=wp.int32, device=dev)
         counts = np.diff(weights.start)
         #: connections per vertex when all vertices have the same number (lets the kernel skip ``start``)
         self._stride = int(counts[0]) if len(counts) and counts[0] > 0 and (counts == counts[0]).all() else 0
+        # 4 connections per vertex (the usual influence cap): also keep them as one vec4 per vertex
+        self._conn4 = self._weight4 = None
+        if self._stride == 4:
+            self._conn4 = wp.array(weights.master.reshape(-1, 4), dtype=wp.vec4i, device=dev)
+            self._weight4 = wp.array(weights.weight.reshape(-1, 4).astype(s_dtype), dtype=K.vec4, device=dev)
         self._conn = wp.array(weights.master, dtype=wp.int32, device=dev)
         self._weight = wp.array(weights.weight.astype(s), dtype=self.scalar, device=dev)
         self._T0 = wp.array(T0.astype(s), dtype=K.transform, device=dev)
@@ -178,9 +184,15 @@ class Skin:
         """Skin positions into the Warp array ``out`` (V vec3) from the current masters (capturable)."""
         wp = init_warp()
         common = [self._stride, self._p0, self._start, self._conn, self._weight]
-        if self.mode == 0:
+        if self.mode == 0 and self._conn4 is not None:
+            wp.launch(self.K.skin_positions_linear4, self.num_vertices,
+                      inputs=[self._p0, self._conn4, self._weight4, self._dR, self._dt, self._x, self._X], outputs=[out], device=self.device)
+        elif self.mode == 0:
             wp.launch(self.K.skin_positions_linear, self.num_vertices, inputs=[*common, self._dR, self._dt, self._x, self._X],
                       outputs=[out], device=self.device)
+        elif self._conn4 is not None:
+            wp.launch(self.K.skin_positions_dq4, self.num_vertices,
+                      inputs=[self._p0, self._conn4, self._weight4, self._dq_r, self._dq_d, self._x, self._X], outputs=[out], device=self.device)
         else:
             wp.launch(self.K.skin_positions_dq, self.num_vertices, inputs=[*common, self._dq_r, self._dq_d, self._x, self._X],
                       outputs=[out], device=self.device)
