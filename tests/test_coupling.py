@@ -279,3 +279,18 @@ def test_coulomb_friction_on_an_inclined_skinned_floor(wp, slope_deg, sticks):
         want = 9.81 * (np.sin(th) - mu * np.cos(th))
         print(f"slide: a = {a:.4f} m/s² vs g(sin θ − μ cos θ) = {want:.4f}")
         assert a == pytest.approx(want, rel=0.03), (a, want)
+
+
+def test_box_rests_on_a_rigid_floor_rigid_rigid_contact(wp):
+    """Rigid–rigid contact through the same machinery: the box on the fixed floor body's own mesh."""
+    model, floor, cube, box_mesh = floor_and_box(divisions=2)
+    floor_mesh = grid_box((0.3, 0.3, 0.05), (0.0, 0.0, -0.05), divisions=2)
+    pair = (body_collidable(model, cube, box_mesh), body_collidable(model, 0, floor_mesh))
+    solver = CoupledSolver(model, contact_pairs=[pair], margin=1e-3)
+    st, ctl = model.state(), model.control()
+    for _ in range(40):
+        solver.step(st, st, ctl, 0.01)
+    c = solver.last_contacts
+    weight = model.bodies[cube].mass * 9.81
+    assert len(c["gap"]) == 9 and c["gap"].min() > -1e-3
+    assert abs(c["force"].sum(0)[2] - weight) < 1e-3 * weight
