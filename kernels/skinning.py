@@ -23,6 +23,12 @@ import warp as wp
 
 BLEND_LINEAR = 0
 BLEND_DUAL_QUATERNION = 1
+BLEND_DIB = 2
+#: the iterative dual-quaternion blend (DIB) takes a fixed number of iterations (ArtiSynth: 3) over at
+#: most this many connections per vertex, as static loops, so that Warp's reverse mode differentiates
+#: it exactly (dynamic loops with loop-carried state are not differentiable in Warp)
+DIB_ITERATIONS = 3
+DIB_MAX_CONNECTIONS = 8
 
 
 @functools.cache
@@ -314,6 +320,130 @@ def skinning_kernels(scalar=wp.float32):
         out[v] = dq_finish(p, acc, r, d, W)
 
     @wp.func(module=module)
+    def dq_exp(a: vec3, b: vec3):
+        # exp of the dual vector (a, b): real part (sin|a| â, cos|a|), dual part its derivative along b
+        th2 = wp.dot(a, a)
+        s = scalar(1.0)
+        g = scalar(-1.0 / 3.0)
+        c = scalar(1.0)
+        if th2 > scalar(1.0e-12):
+            th = wp.sqrt(th2)
+            c = wp.cos(th)
+            s = wp.sin(th) / th
+            g = (c - s) / th2
+        else:  # series: sin θ/θ and (cos θ − sin θ/θ)/θ²
+            s = scalar(1.0) - th2 / scalar(6.0)
+            g = scalar(-1.0 / 3.0) + th2 / scalar(30.0)
+            c = scalar(1.0) - half * th2
+        ab = wp.dot(a, b)
+        dv = s * b + g * ab * a
+        return quat(s * a[0], s * a[1], s * a[2], c), quat(dv[0], dv[1], dv[2], -s * ab)
+
+    @wp.func(module=module)
+    def dq_log(r: quat, d: quat):
+        # log of a unit dual quaternion with r[3] >= 0: the dual vector (a, b) with dq_exp(a, b) = (r, d)
+        rv = qvec(r)
+        n2 = wp.dot(rv, rv)
+        a = rv
+        s = scalar(1.0)
+        g = scalar(-1.0 / 3.0)
+        if n2 > scalar(1.0e-12):
+            n = wp.sqrt(n2)
+            th = wp.atan2(n, r[3])
+            a = rv * (th / n)
+            s = wp.sin(th) / th
+            g = (wp.cos(th) - s) / (th * th)
+        else:
+            s = scalar(1.0) - n2 / scalar(6.0)
+            g = scalar(-1.0 / 3.0) + n2 / scalar(30.0)
+        ab = -d[3] / s
+        return a, (qvec(d) - g * ab * a) / s
+
+    @wp.func(module=module)
+    def twisted_delta(rk: quat, tk: vec3, ck: vec3, du: vec6):
+        # a frame's delta dual quaternion after the world twist du = (v, ω), to first order in du
+        # (exact for derivatives at du = 0): r' = r + ½ (ω, 0) r, t' = t + v + c × ω, d' = ½ (t', 0) r'
+        w = vec3(du[3], du[4], du[5])
+        r = rk + half * pure(w) * rk
+        t = tk + vec3(du[0], du[1], du[2]) + wp.cross(ck, w)
+        return r, half * pure(t) * r
+
+    @wp.kernel(module=module)
+    def skin_positions_dib(
+        p0: wp.array(dtype=vec3),
+        start: wp.array(dtype=wp.int32),
+        conn: wp.array(dtype=wp.int32),
+        weight: wp.array(dtype=scalar),
+        dq_r: wp.array(dtype=quat),
+        dt: wp.array(dtype=vec3),
+        pose: wp.array(dtype=transform),
+        x_pts: wp.array(dtype=vec3),
+        X_pts: wp.array(dtype=vec3),
+        twist: wp.array(dtype=vec6),
+        out: wp.array(dtype=vec3),
+    ):
+        """Skin positions with the iterative dual-quaternion blend (DIB, Kavan et al. 2008):
+        b ← b exp(Σ_k (w_k/W) log(b* q_k)), started from the linear blend, DIB_ITERATIONS times.
+
+        ``twist`` (C,) holds a per-connection world twist (v, ω) applied to that connection's frame
+        (zero for plain positions); Warp's reverse mode through this kernel gives the exact blocks
+        of G. Vertices have at most DIB_MAX_CONNECTIONS connections (checked by the caller).
+        """
+        v = wp.tid()
+        p = p0[v]
+        c0 = start[v]
+        c1 = start[v + 1]
+        acc = p
+        r = quat(zero, zero, zero, zero)
+        d = quat(zero, zero, zero, zero)
+        W = zero
+        pivot = quat(zero, zero, zero, scalar(1.0))
+        have = int(0)
+        for k in range(DIB_MAX_CONNECTIONS):
+            c = wp.min(c0 + k, c1 - 1)
+            m = conn[c]
+            live = c0 + k < c1
+            if live and m < 0:
+                j = -1 - m
+                acc = acc + weight[c] * (x_pts[j] - X_pts[j])
+            if live and m >= 0:
+                rk, dk = twisted_delta(dq_r[m], dt[m], wp.transform_get_translation(pose[m]) - dt[m], twist[c])
+                if have == 0:
+                    pivot = rk
+                    have = 1
+                s = weight[c]
+                if qdot(rk, pivot) < zero:
+                    s = -s
+                r = r + s * rk
+                d = d + s * dk
+                W = W + weight[c]
+        if W > zero:
+            n = wp.sqrt(qdot(r, r))
+            rb = r / n
+            db = d / n
+            db = db - qdot(rb, db) * rb
+            for it in range(DIB_ITERATIONS):
+                xa = vec3(zero)
+                xb = vec3(zero)
+                for k in range(DIB_MAX_CONNECTIONS):
+                    c = wp.min(c0 + k, c1 - 1)
+                    m = conn[c]
+                    if c0 + k < c1 and m >= 0:
+                        rk, dk = twisted_delta(dq_r[m], dt[m], wp.transform_get_translation(pose[m]) - dt[m], twist[c])
+                        if qdot(rk, rb) < zero:
+                            rk = -rk
+                            dk = -dk
+                        la, lb = dq_log(conj(rb) * rk, conj(rb) * dk + conj(db) * rk)
+                        xa = xa + (weight[c] / W) * la
+                        xb = xb + (weight[c] / W) * lb
+                er, ed = dq_exp(xa, xb)
+                rn = rb * er
+                db = rb * ed + db * er
+                rb = rn
+            acc = acc + W * (qvec(rb * pure(p) * conj(rb)) + two * qvec(db * conj(rb)) - p)
+        out[v] = acc
+
+    @wp.func(module=module)
     def conn_block(
         mode: int,
         c: int,
@@ -486,6 +616,7 @@ def skinning_kernels(scalar=wp.float32):
     K.vec4 = vec4
     K.skin_positions_dq = skin_positions_dq
     K.skin_positions_dq4 = skin_positions_dq4
+    K.skin_positions_dib = skin_positions_dib
     K.skin_blocks = skin_blocks
     K.skin_velocities = skin_velocities
     K.skin_scatter = skin_scatter

@@ -60,6 +60,48 @@ def ref_positions(p0, W, T0, T, X, x, blending):
     return out
 
 
+def ref_dib(p0, W, T0, T, X, x, iterations=3):
+    """Reference DIB in SE(3) matrix form (scipy logm/expm): B ← B expm(Σ (w/W) logm(B⁻¹ M_k)),
+    started from the normalised linear dual-quaternion blend."""
+    from scipy.linalg import expm, logm
+
+    dlb = ref_positions(p0, W, T0, T, X, x, "dual-quaternion")
+    pts = ref_positions(p0, [[(m, w) for m, w in c if m < 0] for c in W], T0, T, X, x, "linear")
+    out = pts.copy()
+    for v in range(len(p0)):
+        fr = [(m, w) for m, w in W[v] if m >= 0]
+        if not fr:
+            continue
+        Wf = sum(w for _, w in fr)
+        M = {}
+        for k, _ in fr:
+            Rk = Rotation.from_quat(T[k, 3:]) * Rotation.from_quat(T0[k, 3:]).inv()
+            Mk = np.eye(4)
+            Mk[:3, :3] = Rk.as_matrix()
+            Mk[:3, 3] = T[k, :3] - Rk.apply(T0[k, :3])
+            M[k] = Mk
+        # the DLB start as a matrix: rotation and translation of the normalised blend
+        piv = max(fr, key=lambda t: t[1])[0]
+        rp = Rotation.from_matrix(M[piv][:3, :3]).as_quat()
+        real, dual = np.zeros(4), np.zeros(4)
+        for k, w in fr:
+            r = Rotation.from_matrix(M[k][:3, :3]).as_quat()
+            s = 1.0 if r @ rp >= 0 else -1.0
+            real += s * w * r
+            dual += s * w * 0.5 * qmul(np.r_[M[k][:3, 3], 0.0], r)
+        n = np.linalg.norm(real)
+        real, dual = real / n, dual / n
+        dual -= (real @ dual) * real
+        B = np.eye(4)
+        B[:3, :3] = Rotation.from_quat(real).as_matrix()
+        B[:3, 3] = 2.0 * qmul(dual, qconj(real))[:3]
+        for _ in range(iterations):
+            xi = sum((w / Wf) * logm(np.linalg.solve(B, M[k])).real for k, w in fr)
+            B = B @ expm(xi)
+        out[v] += Wf * (B[:3, :3] @ p0[v] + B[:3, 3] - p0[v])
+    return out, dlb
+
+
 def random_case(rng, V=12, F=3, P=4, n_frame=3, n_point=2):
     p0 = rng.normal(size=(V, 3))
     T0 = np.concatenate([rng.normal(size=(F, 3)), Rotation.random(F, random_state=rng.integers(1 << 30)).as_quat()], 1)
@@ -89,7 +131,7 @@ def conn_lists(weights):
     return [[(int(weights.master[c]), float(weights.weight[c])) for c in range(weights.start[v], weights.start[v + 1])] for v in range(weights.num_vertices)]
 
 
-@pytest.mark.parametrize("blending", ["linear", "dual-quaternion"])
+@pytest.mark.parametrize("blending", ["linear", "dual-quaternion", "dib"])
 @pytest.mark.parametrize("precision,tol", [("float64", 1e-12), ("float32", 2e-5)])
 @pytest.mark.parametrize("kinds", [(3, 0), (0, 2), (2, 2)])
 def test_forward_map_matches_reference(wp, blending, precision, tol, kinds):
@@ -97,7 +139,11 @@ def test_forward_map_matches_reference(wp, blending, precision, tol, kinds):
     p0, weights, T0, T, X, x = random_case(rng, n_frame=kinds[0], n_point=kinds[1])
     skin = Skin(p0, weights, frame_rest_poses=T0, point_rest_positions=X, blending=blending, precision=precision)
     got = skin.positions(T, x)
-    want = ref_positions(p0, conn_lists(weights), T0, T, X, x, blending)
+    if blending == "dib":
+        want, _ = ref_dib(p0, conn_lists(weights), T0, T, X, x)
+        tol = max(tol, 1e-10)  # scipy's logm/expm
+    else:
+        want = ref_positions(p0, conn_lists(weights), T0, T, X, x, blending)
     assert np.abs(got - want).max() <= tol * max(1.0, np.abs(want).max())
     # at the rest state the skin is at rest
     assert np.abs(skin.positions(T0, X) - p0).max() <= tol
@@ -122,9 +168,9 @@ def perturbed(T, x, dof, eps, F):
     return T, x
 
 
-@pytest.mark.parametrize("blending", ["linear", "dual-quaternion"])
+@pytest.mark.parametrize("blending", ["linear", "dual-quaternion", "dib"])
 def test_jacobian_equals_finite_differences(wp, blending):
-    rng = np.random.default_rng(7 if blending == "linear" else 8)
+    rng = np.random.default_rng({"linear": 7, "dual-quaternion": 8, "dib": 9}[blending])
     p0, weights, T0, T, X, x = random_case(rng, V=10, F=3, P=3, n_frame=3, n_point=2)
     skin = Skin(p0, weights, frame_rest_poses=T0, point_rest_positions=X, blending=blending, precision="float64")
     G = skin.jacobian(T, x).toarray()
@@ -143,7 +189,7 @@ def test_jacobian_equals_finite_differences(wp, blending):
     assert np.allclose(vel.reshape(-1), G @ u, rtol=1e-12, atol=1e-12)
 
 
-@pytest.mark.parametrize("blending", ["linear", "dual-quaternion"])
+@pytest.mark.parametrize("blending", ["linear", "dual-quaternion", "dib"])
 @pytest.mark.parametrize("precision,copies", [("float64", 1), ("float32", 1), ("float32", 7)])
 def test_scatter_is_transpose_and_virtual_work(wp, blending, precision, copies):
     rng = np.random.default_rng(11)
@@ -173,7 +219,7 @@ def apply_rigid(Rm, t, T):
     return T
 
 
-@pytest.mark.parametrize("blending", ["linear", "dual-quaternion"])
+@pytest.mark.parametrize("blending", ["linear", "dual-quaternion", "dib"])
 def test_common_rigid_motion_moves_skin_rigidly(wp, blending):
     """Frames and element-embedded points moved by one rigid motion move the skin rigidly."""
     rng = np.random.default_rng(3)
@@ -201,7 +247,7 @@ def test_common_rigid_motion_moves_skin_rigidly(wp, blending):
     assert np.abs(got - (Rm.apply(p0) + t)).max() < 1e-10
 
 
-@pytest.mark.parametrize("blending", ["linear", "dual-quaternion"])
+@pytest.mark.parametrize("blending", ["linear", "dual-quaternion", "dib"])
 def test_weight_one_follows_its_master(wp, blending):
     rng = np.random.default_rng(4)
     V, F = 8, 2
@@ -255,6 +301,26 @@ def test_bad_weights_and_indices_raise_clear_errors(wp):
     skin = Skin(np.zeros((1, 3)), ok, frame_rest_poses=[[0, 0, 0, 0, 0, 0, 1.0]])
     with pytest.raises(InputError, match="NaN"):
         skin.positions([[np.nan, 0, 0, 0, 0, 0, 1.0]])
+
+
+def test_dib_converges_to_the_screw_average(wp):
+    """Three DIB iterations come far closer to the fixed point Σ w log(B⁻¹ M_k) = 0 (12 iterations of
+    the reference) than the linear dual-quaternion blend they start from."""
+    from scipy.linalg import logm
+
+    rng = np.random.default_rng(12)
+    p0, weights, T0, T, X, x = random_case(rng, V=8, F=3, P=2, n_frame=3, n_point=0)
+    W = conn_lists(weights)
+    three, dlb = ref_dib(p0, W, T0, T, X, x, iterations=3)
+    many, _ = ref_dib(p0, W, T0, T, X, x, iterations=12)
+    got = Skin(p0, weights, frame_rest_poses=T0, point_rest_positions=X, blending="dib", precision="float64").positions(T, x)
+    assert np.abs(got - three).max() < 1e-10
+    err3, err0 = np.abs(got - many).max(), np.abs(dlb - many).max()
+    print(f"DIB distance to the fixed point: DLB start {err0:.3g} m, after 3 iterations {err3:.3g} m")
+    assert err3 < 1e-3 * np.abs(many).max() and err0 > 10 * err3
+    with pytest.raises(InputError, match="at most 8 connections"):
+        w9 = make_skin_weights(1, num_frames=9, frames=(np.zeros(9, int), np.arange(9), np.full(9, 1 / 9)))
+        Skin(np.zeros((1, 3)), w9, frame_rest_poses=np.tile([0, 0, 0, 0, 0, 0, 1.0], (9, 1)), blending="dib")
 
 
 # ----------------------------------------------------------------------------- markers

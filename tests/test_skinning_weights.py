@@ -124,7 +124,7 @@ def candy_wrapper_areas(twist_deg=180.0):
     T[1, 3:] = Rotation.from_rotvec([np.radians(twist_deg), 0, 0]).as_quat()
     mid = np.nonzero(np.isclose(p0[:, 0], L / 2))[0]
     out = {}
-    for blending in ("linear", "dual-quaternion"):
+    for blending in ("linear", "dual-quaternion", "dib"):
         skin = Skin(p0, weights, frame_rest_poses=T0, blending=blending)
         x = skin.positions(T)
         out[blending] = ring_area(x[mid], [1, 0, 0]) / ring_area(p0[mid], [1, 0, 0])
@@ -133,6 +133,7 @@ def candy_wrapper_areas(twist_deg=180.0):
 
 def test_candy_wrapper_linear_collapses_dual_quaternion_keeps_area(wp):
     ratios = candy_wrapper_areas(180.0)
-    print(f"candy wrapper (180° twist) mid-section area ratio: linear {ratios['linear']:.4f}, dual quaternion {ratios['dual-quaternion']:.4f}")
+    print(f"candy wrapper (180° twist) mid-section area ratio: linear {ratios['linear']:.4f}, "
+          f"dual quaternion {ratios['dual-quaternion']:.4f}, DIB {ratios['dib']:.4f}")
     assert ratios["linear"] < 0.02
-    assert abs(ratios["dual-quaternion"] - 1.0) < 0.03
+    assert abs(ratios["dual-quaternion"] - 1.0) < 0.03 and abs(ratios["dib"] - 1.0) < 0.03

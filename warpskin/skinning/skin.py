@@ -17,15 +17,16 @@ from ..device import init_warp, resolve_device
 from ..errors import InputError
 from .weights import SkinWeights
 
-BLENDINGS = {"linear": 0, "dual-quaternion": 1}
+BLENDINGS = {"linear": 0, "dual-quaternion": 1, "dib": 2}
 
 
 def _blending_mode(blending: str) -> int:
     key = blending.lower().replace("_", "-")
-    aliases = {"lbs": "linear", "dq": "dual-quaternion", "dqs": "dual-quaternion", "dlb": "dual-quaternion"}
+    aliases = {"lbs": "linear", "dq": "dual-quaternion", "dqs": "dual-quaternion", "dlb": "dual-quaternion",
+               "dual-quaternion-iterative": "dib", "iterative": "dib"}
     key = aliases.get(key, key)
     if key not in BLENDINGS:
-        raise InputError(f"blending {blending!r} is not one of: linear, dual-quaternion")
+        raise InputError(f"blending {blending!r} is not one of: linear, dual-quaternion, dib (iterative dual quaternions)")
     return BLENDINGS[key]
 
 
@@ -38,7 +39,8 @@ class Skin:
         frame_rest_poses: (F, 7) rest poses T0 of the frames.
         point_rest_positions: (P, 3) rest positions X of the points.
         faces: optional (M, 3) triangles of the skin mesh (for output and markers).
-        blending: ``"linear"`` or ``"dual-quaternion"`` frame blending.
+        blending: ``"linear"``, ``"dual-quaternion"`` (Kavan's DLB) or ``"dib"`` (the iterative dual-
+            quaternion blend, a fixed 3 iterations; its G comes from Warp's reverse mode, exactly).
         device: Warp device (``"cpu"``, ``"cuda:0"``).
         precision: ``"float32"`` (default) or ``"float64"`` (reference and finite-difference checks).
     """
@@ -118,6 +120,15 @@ class Skin:
         #: private copies of the frame wrenches used by the Gᵀ scatter on CUDA
         self.scatter_copies = 256 if (dev.is_cuda and F) else 1
         self._private = None
+        if self.mode == 2:
+            from ..kernels.skinning import DIB_MAX_CONNECTIONS
+
+            counts = np.diff(weights.start)
+            if len(counts) and counts.max() > DIB_MAX_CONNECTIONS:
+                v = int(np.argmax(counts))
+                raise InputError(f"dib blending supports at most {DIB_MAX_CONNECTIONS} connections per vertex; "
+                                 f"vertex {v} has {int(counts[v])} (cap the influences)")
+            self._twist = wp.zeros(weights.num_connections, dtype=K.vec6, device=dev)
 
     # ------------------------------------------------------------------ inputs
     @staticmethod
@@ -184,7 +195,11 @@ class Skin:
         """Skin positions into the Warp array ``out`` (V vec3) from the current masters (capturable)."""
         wp = init_warp()
         common = [self._stride, self._p0, self._start, self._conn, self._weight]
-        if self.mode == 0 and self._conn4 is not None:
+        if self.mode == 2:
+            wp.launch(self.K.skin_positions_dib, self.num_vertices,
+                      inputs=[self._p0, self._start, self._conn, self._weight, self._dq_r, self._dt, self._pose, self._x, self._X,
+                              self._twist], outputs=[out], device=self.device)
+        elif self.mode == 0 and self._conn4 is not None:
             wp.launch(self.K.skin_positions_linear4, self.num_vertices,
                       inputs=[self._p0, self._conn4, self._weight4, self._dR, self._dt, self._x, self._X], outputs=[out], device=self.device)
         elif self.mode == 0:
@@ -209,6 +224,8 @@ class Skin:
     def velocities(self, frame_poses=None, frame_velocities=None, points=None, point_velocities=None):
         """Skin vertex velocities ẋ = G u (V, 3); ``frame_velocities`` (F, 6) as (v, ω), ``point_velocities`` (P, 3)."""
         wp = init_warp()
+        if self.mode == 2:
+            return self._dib_velocities(frame_poses, frame_velocities, points, point_velocities)
         self.set_masters(frame_poses, points)
         fv = self._to_device(np.zeros((self.num_frames, 6)) if frame_velocities is None else frame_velocities, 6, self.K.vec6, "frame_velocities", self.num_frames)
         pv = self._to_device(np.zeros((self.num_points, 3)) if point_velocities is None else point_velocities, 3, self.K.vec3, "point_velocities", self.num_points)
@@ -221,6 +238,8 @@ class Skin:
         """Per-connection 3x3 blocks (lin, ang), each (C, 3, 3), of G at the given masters."""
         wp = init_warp()
         self.set_masters(frame_poses, points)
+        if self.mode == 2:
+            return self._dib_blocks()
         C = self.weights.num_connections
         lin = wp.zeros(C, dtype=self.K.mat33, device=self.device)
         ang = wp.zeros(C, dtype=self.K.mat33, device=self.device)
@@ -264,6 +283,8 @@ class Skin:
         the few frame accumulators), then reduced.
         """
         wp = init_warp()
+        if self.mode == 2:
+            raise InputError("dib blending has no device-side scatter; use Skin.scatter_forces")
         copies = self.scatter_copies
         target = frame_wrench
         if copies > 1:
@@ -288,8 +309,64 @@ class Skin:
         """
         wp = init_warp()
         self.set_masters(frame_poses, points)
+        if self.mode == 2:
+            f = np.asarray(forces, np.float64).reshape(-1, 3)
+            if len(f) != self.num_vertices or not np.isfinite(f).all():
+                raise InputError(f"forces must be finite and of shape ({self.num_vertices}, 3)")
+            return self._dib_scatter(f)
         f = self._to_device(forces, 3, self.K.vec3, "forces", self.num_vertices)
         fw = wp.zeros(self.num_frames, dtype=self.K.vec6, device=self.device)
         pf = wp.zeros(self.num_points, dtype=self.K.vec3, device=self.device)
         self.launch_scatter(f, fw, pf)
         return fw.numpy().astype(np.float64).reshape(-1, 6), pf.numpy().astype(np.float64).reshape(-1, 3)
+
+    # ------------------------------------------------------------------ DIB through Warp's reverse mode
+    def _dib_backward(self, seeds):
+        """For each seed (V, 3): per-connection gradient (C, 6) of Σ_v seed_v · x_v w.r.t. the twists."""
+        wp = init_warp()
+        out = wp.zeros(self.num_vertices, dtype=self.K.vec3, device=self.device, requires_grad=True)
+        twist = wp.zeros(self.weights.num_connections, dtype=self.K.vec6, device=self.device, requires_grad=True)
+        tape = wp.Tape()
+        with tape:
+            wp.launch(self.K.skin_positions_dib, self.num_vertices,
+                      inputs=[self._p0, self._start, self._conn, self._weight, self._dq_r, self._dt, self._pose, self._x, self._X,
+                              twist], outputs=[out], device=self.device)
+        grads = []
+        for seed in seeds:
+            tape.backward(grads={out: wp.array(np.asarray(seed).astype(self.np_dtype), dtype=self.K.vec3, device=self.device)})
+            grads.append(twist.grad.numpy().astype(np.float64).reshape(-1, 6))
+            tape.zero()
+        return grads
+
+    def _dib_blocks(self):
+        V = self.num_vertices
+        grads = self._dib_backward([np.tile(np.eye(3)[i], (V, 1)) for i in range(3)])
+        C = self.weights.num_connections
+        lin = np.zeros((C, 3, 3))
+        ang = np.zeros((C, 3, 3))
+        for i, g in enumerate(grads):
+            lin[:, i, :] = g[:, :3]
+            ang[:, i, :] = g[:, 3:]
+        pt = self.weights.master < 0
+        lin[pt] = self.weights.weight[pt, None, None] * np.eye(3)
+        ang[pt] = 0.0
+        return lin, ang
+
+    def _dib_velocities(self, frame_poses, frame_velocities, points, point_velocities):
+        F, P = self.num_frames, self.num_points
+        u = np.concatenate([np.zeros(6 * F) if frame_velocities is None else np.asarray(frame_velocities, np.float64).reshape(-1),
+                            np.zeros(3 * P) if point_velocities is None else np.asarray(point_velocities, np.float64).reshape(-1)])
+        if len(u) != self.num_master_dofs or not np.isfinite(u).all():
+            raise InputError(f"frame and point velocities must be finite, {F} × 6 and {P} × 3")
+        return (self.jacobian(frame_poses, points) @ u).reshape(-1, 3)
+
+    def _dib_scatter(self, f):
+        (g,) = self._dib_backward([f])
+        w = self.weights
+        vert = np.repeat(np.arange(self.num_vertices), np.diff(w.start))
+        wrench = np.zeros((self.num_frames, 6))
+        pf = np.zeros((self.num_points, 3))
+        fr = w.master >= 0
+        np.add.at(wrench, w.master[fr], g[fr])
+        np.add.at(pf, -1 - w.master[~fr], w.weight[~fr, None] * f[vert[~fr]])
+        return wrench, pf
