@@ -1,5 +1,7 @@
 """Skinning core: forward map vs a float64 NumPy reference, G vs finite differences, Gᵀ, rigid motion."""
 
+import zlib
+
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -135,7 +137,7 @@ def conn_lists(weights):
 @pytest.mark.parametrize("precision,tol", [("float64", 1e-12), ("float32", 2e-5)])
 @pytest.mark.parametrize("kinds", [(3, 0), (0, 2), (2, 2)])
 def test_forward_map_matches_reference(wp, blending, precision, tol, kinds):
-    rng = np.random.default_rng(hash((blending, kinds)) % (1 << 31))
+    rng = np.random.default_rng(zlib.crc32(f"{blending}{kinds}".encode()))  # deterministic across runs
     p0, weights, T0, T, X, x = random_case(rng, n_frame=kinds[0], n_point=kinds[1])
     skin = Skin(p0, weights, frame_rest_poses=T0, point_rest_positions=X, blending=blending, precision=precision)
     got = skin.positions(T, x)
