@@ -196,7 +196,7 @@ class WCSPHSolver:
         u = max(u_fluid + self._speed_growth(duration), self.max_wall_speed(duration))
         limit = self._dt_limit(u)
         if substeps is None:
-            n = max(1, int(math.ceil(duration / limit * (1.0 - 1e-9))))
+            n = _graph_friendly(max(1, int(math.ceil(duration / limit * (1.0 - 1e-9)))))
         else:
             n = int(substeps)
             if n < 1:
@@ -369,3 +369,14 @@ class WCSPHSolver:
         if not boundary.two_way:
             raise InputError(f"wall_vertex_forces: boundary {boundary.name!r} was not made with two_way=True")
         return boundary.d_force.numpy().astype(np.float64) / max(1, self.last_substeps)
+
+
+def _graph_friendly(n: int) -> int:
+    """Round a CFL sub-step count up to one of a few values per octave (n ≤ 8 exactly; above, to a
+    multiple of 2^(⌊log2 n⌋ − 2)), so that a CUDA graph captured for one outer step is reused by the
+    next ones instead of being captured and instantiated again whenever the count changes by one
+    (at most 25 % more, smaller, sub-steps)."""
+    if n <= 8:
+        return n
+    step = 1 << (n.bit_length() - 3)
+    return -(-n // step) * step
