@@ -47,6 +47,10 @@ class Airway(Scene):
             raise InputError(f"airway: activation must be in [0, 1], got {self.p['activation']}")
         if self.p["ramp_time"] <= 0:
             raise InputError(f"airway: ramp_time must be > 0 s, got {self.p['ramp_time']}")
+        if self.p["wav"]:
+            from warpskin.io.atomic import check_writable
+
+            check_writable(self.p["wav"])  # fail before the run, not after it
         data = find_airway_data(self.p["data"])
         g = (0.0, 0.0, -9.81) if self.p["gravity"] else (0.0, 0.0, 0.0)
         tm = build_tongue(data, scalar="float64", gravity=g)

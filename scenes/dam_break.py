@@ -45,6 +45,11 @@ class DamBreak(Scene):
     def setup(self, recorder):
         from warpskin.sph import DFSPHSolver, FluidParams, MeshBoundary, WCSPHSolver, box_mesh, seed_box
 
+        if self.p["front_csv"]:
+            from warpskin.io.atomic import check_writable
+
+            check_writable(self.p["front_csv"])  # fail before the run, not after it
+
         a = float(self.p["a"])
         n = int(self.p["cells"])
         nz = int(self.p["depth_cells"])

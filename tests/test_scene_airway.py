@@ -26,3 +26,5 @@ def test_airway_scene_moves_skin_with_tongue_and_speaks(wp, airway_data, tmp_pat
 def test_airway_scene_without_data_says_where_to_look(wp, tmp_path):
     with pytest.raises(InputError, match="airway data was not found"):
         run_scene("airway", duration=0.01, params={"data": str(tmp_path / "nowhere")})
+    with pytest.raises(InputError, match="does not exist"):
+        run_scene("airway", duration=0.01, params={"wav": str(tmp_path / "no" / "a.wav")})
