@@ -21,6 +21,8 @@ _LAZY = {
     "Control": ".dynamics.model",
     "CorotatedLinearMaterial": ".dynamics.materials",
     "CoupledSolver": ".coupling",
+    "SkinFluid": ".coupling",
+    "SkinSpring": ".coupling",
     "DFSPHSolver": ".sph",
     "FemMaster": ".skinning",
     "FluidParams": ".sph",
