@@ -294,3 +294,13 @@ def test_box_rests_on_a_rigid_floor_rigid_rigid_contact(wp):
     weight = model.bodies[cube].mass * 9.81
     assert len(c["gap"]) == 9 and c["gap"].min() > -1e-3
     assert abs(c["force"].sum(0)[2] - weight) < 1e-3 * weight
+
+
+def test_open_mesh_cannot_receive_contacts(wp):
+    from warpskin import MeshError
+    from warpskin.io.trimesh import TriMesh
+
+    model, floor, cube, box_mesh = floor_and_box()
+    open_floor = TriMesh(np.array([[-1.0, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]]), np.array([[0, 1, 2], [0, 2, 3]]), name="sheet")
+    with pytest.raises(MeshError, match="sheet.*closed"):
+        CoupledSolver(model, contact_pairs=[(body_collidable(model, cube, box_mesh), body_collidable(model, 0, open_floor, name="sheet"))])

@@ -221,9 +221,11 @@ class CoupledSolver(ImplicitEulerSolver):
                              "(a frozen factorisation would skip them between refactorisations)")
         self._check_springs()
         self.contact_pairs = list(contact_pairs)
+        s0 = model.state()
         for a, b in self.contact_pairs:
-            if b.kind == "skin":
-                TriMesh(b.skin.mesh.points, b.faces, name=b.name).require_closed("receiving contacts")
+            # the inside test (winding number) of the receiving mesh needs it watertight
+            TriMesh(self._coll_points(b, s0.node_q, s0.body_q), b.faces, name=b.name).require_closed(
+                f"receiving contacts from {a.name!r}")
         if margin < 0:
             raise InputError(f"contact margin must be >= 0 m, got {margin}")
         if friction < 0:
