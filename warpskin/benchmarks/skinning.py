@@ -11,7 +11,7 @@ import numpy as np
 
 from ._common import add_common_arguments, best_time, machine_info, peak_bandwidth, print_results
 
-CASES = ("linear", "dual-quaternion", "point", "mixed", "scatter")
+CASES = ("linear", "dual-quaternion", "dib", "point", "mixed", "scatter")
 
 
 def add_arguments(parser):
@@ -35,7 +35,7 @@ def make_problem(V: int, F: int, case: str, seed: int = 0):
     # four distinct masters per vertex
     fidx = (rng.integers(0, F, size=(V, 1)) + np.arange(4) * max(1, F // 4)) % F
     pidx = (rng.integers(0, P, size=(V, 1)) + np.arange(4) * (P // 4)) % P
-    if case in ("linear", "dual-quaternion", "scatter"):
+    if case in ("linear", "dual-quaternion", "dib", "scatter"):
         master = fidx
     elif case == "point":
         master = -1 - pidx
@@ -74,6 +74,8 @@ def numpy_skin(case, p0, master, w, deltas, X, x):
     j = np.where(fr, 0, -1 - master)
     pw = np.where(fr, 0.0, w)
     out += np.einsum("vc,vci->vi", pw, x[j] - X[j])
+    if case == "dib":
+        return out + _numpy_dib(p0, np.where(fr, w, 0.0), rq[k], dq[k])
     if case == "dual-quaternion":
         fw = np.where(fr, w, 0.0)
         rk = rq[k]
@@ -91,6 +93,57 @@ def numpy_skin(case, p0, master, w, deltas, X, x):
         moved = np.einsum("vcij,vj->vci", dR[k], p0) + t[k]
         out += np.einsum("vc,vci->vi", fw, moved - p0[:, None])
     return out
+
+
+def _dq_exp(a, b):
+    th2 = np.sum(a * a, -1, keepdims=True)
+    th = np.sqrt(th2)
+    small = th2 < 1e-12
+    ths = np.where(small, 1.0, th)
+    s = np.where(small, 1 - th2 / 6, np.sin(ths) / ths)
+    g = np.where(small, -1 / 3 + th2 / 30, (np.cos(ths) - np.sin(ths) / ths) / ths**2)
+    c = np.where(small, 1 - th2 / 2, np.cos(ths))
+    ab = np.sum(a * b, -1, keepdims=True)
+    return np.concatenate([s * a, c], -1), np.concatenate([s * b + g * ab * a, -s * ab], -1)
+
+
+def _dq_log(r, d):
+    rv = r[..., :3]
+    n2 = np.sum(rv * rv, -1, keepdims=True)
+    small = n2 < 1e-12
+    n = np.where(small, 1.0, np.sqrt(n2))
+    th = np.arctan2(n, r[..., 3:])
+    a = np.where(small, rv, rv * th / n)
+    ths = np.where(small, 1.0, th)
+    s = np.where(small, 1 - n2 / 6, np.sin(ths) / ths)
+    g = np.where(small, -1 / 3 + n2 / 30, (np.cos(ths) - np.sin(ths) / ths) / ths**2)
+    ab = -d[..., 3:] / s
+    return a, (d[..., :3] - g * ab * a) / s
+
+
+def _numpy_dib(p0, fw, rk, dk, iterations=3):
+    """Vectorised iterative dual-quaternion blend (the frame part W (b(p0) − p0)), as the kernel does."""
+    conj = np.array([-1.0, -1.0, -1.0, 1.0])
+    W = fw.sum(1, keepdims=True)
+    piv = rk[:, :1]
+    s = np.where(np.sum(rk * piv, -1) < 0, -fw, fw)
+    r = np.einsum("vc,vcq->vq", s, rk)
+    d = np.einsum("vc,vcq->vq", s, dk)
+    n = np.linalg.norm(r, axis=1, keepdims=True)
+    rb, db = r / n, d / n
+    db = db - np.sum(rb * db, 1, keepdims=True) * rb
+    for _ in range(iterations):
+        sg = np.where(np.sum(rk * rb[:, None], -1, keepdims=True) < 0, -1.0, 1.0)
+        q, e = sg * rk, sg * dk
+        er = _qmul(rb[:, None] * conj, q)
+        ed = _qmul(rb[:, None] * conj, e) + _qmul(db[:, None] * conj, q)
+        la, lb = _dq_log(er, ed)
+        wn = (fw / W)[..., None]
+        xr, xd = _dq_exp((wn * la).sum(1), (wn * lb).sum(1))
+        rb, db = _qmul(rb, xr), _qmul(rb, xd) + _qmul(db, xr)
+    P = np.concatenate([p0, np.zeros((len(p0), 1))], 1)
+    moved = _qmul(_qmul(rb, P), rb * conj)[:, :3] + 2 * _qmul(db, rb * conj)[:, :3]
+    return W * (moved - p0)
 
 
 def numpy_scatter(p0, master, w, deltas, T, f, F):
@@ -130,7 +183,7 @@ def run_case(case, V, F, device, repeat, with_numpy):
     weights = make_skin_weights(
         V, num_frames=F, num_points=P, frames=(vv[fr], m[fr], wf[fr]), points=(vv[~fr], -1 - m[~fr], wf[~fr]) if (~fr).any() else None
     )
-    blending = "dual-quaternion" if case == "dual-quaternion" else "linear"
+    blending = case if case in ("dual-quaternion", "dib") else "linear"
     skin = Skin(p0, weights, frame_rest_poses=T0, point_rest_positions=X, blending=blending, device=device)
     skin.set_masters(T, x)
     out = wp.zeros(V, dtype=wp.vec3, device=skin.device)
