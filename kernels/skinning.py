@@ -41,6 +41,9 @@ def skinning_kernels(scalar=wp.float32):
     transform = wp.types.transformation(scalar)
     module = f"warpskin_kernels_skinning_{scalar.__name__}"
     zero = scalar(0.0)
+    # a vertex's total dual-quaternion frame weight below this is treated as no frame at all
+    # (|q̂|² ≈ W² must stay representable in float32)
+    wmin = scalar(1.0e-12)
     half = scalar(0.5)
     two = scalar(2.0)
 
@@ -211,7 +214,7 @@ def skinning_kernels(scalar=wp.float32):
 
     @wp.func(module=module)
     def dq_finish(p: vec3, acc: vec3, r: quat, d: quat, W: scalar):
-        if W > zero:
+        if W > wmin:
             return acc + W * (dq_apply(r, d, p) - p)
         return acc
 
@@ -417,7 +420,7 @@ def skinning_kernels(scalar=wp.float32):
                 r = r + s * rk
                 d = d + s * dk
                 W = W + weight[c]
-        if W > zero:
+        if W > wmin:
             n = wp.sqrt(qdot(r, r))
             rb = r / n
             db = d / n
@@ -475,7 +478,7 @@ def skinning_kernels(scalar=wp.float32):
             ws = w
             if qdot(dq_r[m], pivot) < zero:
                 ws = -w
-            if W > zero:
+            if W > wmin:
                 ck = wp.transform_get_translation(pose[m]) - dt[m]
                 lin, ang = dq_frame_block(r, d, W, p, x, ws, dq_r[m], dt[m], ck)
         return lin, ang
@@ -499,7 +502,7 @@ def skinning_kernels(scalar=wp.float32):
         pivot = quat(zero, zero, zero, scalar(1.0))
         if mode == 1:
             r, d, W, pivot = blend_dq(v, start, conn, weight, dq_r, dq_d)
-            if W > zero:
+            if W > wmin:
                 x = dq_apply(r, d, p)
         return r, d, W, x, pivot
 

@@ -352,3 +352,16 @@ def test_skin_markers_jacobian_and_forces(wp):
     assert np.allclose(np.concatenate([wrench.ravel(), pf.ravel()]), Gm.T @ f.ravel(), atol=1e-12)
     with pytest.raises(InputError, match="marker 0"):
         SkinMarkers(skin, [9], [[0.5, 0.5, 0.5]])
+
+
+@pytest.mark.parametrize("blending", ["dual-quaternion", "dib"])
+def test_negligible_frame_weight_does_not_break_dual_quaternions(wp, blending):
+    """A frame weight of 1e-33 (its |q̂|² underflows in float32) must act as no frame, not as NaN."""
+    p0 = np.array([[0.1, 0.2, 0.3]])
+    X = np.array([[0.0, 0.0, 0.0]])
+    w = make_skin_weights(1, num_frames=1, num_points=1, frames=([0], [0], [1e-33]), points=([0], [0], [1.0 - 1e-33]))
+    skin = Skin(p0, w, frame_rest_poses=[[0, 0, 0, 0, 0, 0, 1.0]], point_rest_positions=X, blending=blending)
+    T = np.array([[0.5, 0, 0, 0, 0, np.sin(0.5), np.cos(0.5)]])
+    x = skin.positions(T, X + 0.01)
+    assert np.allclose(x, p0 + 0.01, atol=1e-6)
+    assert np.isfinite(skin.jacobian(T, X + 0.01).toarray()).all()

@@ -137,3 +137,8 @@ def test_candy_wrapper_linear_collapses_dual_quaternion_keeps_area(wp):
           f"dual quaternion {ratios['dual-quaternion']:.4f}, DIB {ratios['dib']:.4f}")
     assert ratios["linear"] < 0.02
     assert abs(ratios["dual-quaternion"] - 1.0) < 0.03 and abs(ratios["dib"] - 1.0) < 0.03
+
+
+def test_negligible_influences_are_dropped():
+    W = distance_weights(np.array([[1.0, 2.0, 1e4]]), "inverse-square")
+    assert W[0, 2] == 0.0 and np.isclose(W.sum(), 1.0)  # (1/1e4)² = 1e-8 of the largest

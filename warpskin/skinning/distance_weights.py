@@ -7,8 +7,8 @@ connections, to its surface for ``"displacement"`` connections). Weighting (Arti
 * ``"inverse-square"``: w*_k = d_min² / d_k² (1 for the nearest master, also when d = 0);
 * ``"gaussian"``: w*_k = exp(−(d_k − d_min)² / (2σ²)), σ in metres.
 
-An optional cap keeps the ``max_influences`` largest weights; the kept weights are normalised to
-``1 − base_weight``.
+An optional cap keeps the ``max_influences`` largest weights; influences below 10⁻⁶ of a vertex's
+largest are dropped; the kept weights are normalised to ``1 − base_weight``.
 """
 
 from __future__ import annotations
@@ -80,6 +80,8 @@ def distance_weights(D: np.ndarray, method: str = "inverse-square", sigma: float
         if k < W.shape[1]:
             drop = np.argsort(-W, axis=1, kind="stable")[:, k:]
             np.put_along_axis(W, drop, 0.0, axis=1)
+    # influences a million times smaller than a vertex's largest are noise (and would only cost work)
+    W = np.where(W < 1e-6 * W.max(axis=1, keepdims=True), 0.0, W)
     return W / W.sum(axis=1, keepdims=True)
 
 
