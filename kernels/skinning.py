@@ -25,10 +25,10 @@ BLEND_LINEAR = 0
 BLEND_DUAL_QUATERNION = 1
 BLEND_DIB = 2
 #: the iterative dual-quaternion blend (DIB) takes a fixed number of iterations (ArtiSynth: 3) over at
-#: most this many connections per vertex, as static loops, so that Warp's reverse mode differentiates
-#: it exactly (dynamic loops with loop-carried state are not differentiable in Warp)
+#: most this many frame connections per vertex, as static loops, so that Warp's reverse mode
+#: differentiates it exactly (dynamic loops with loop-carried state are not differentiable in Warp)
 DIB_ITERATIONS = 3
-DIB_MAX_CONNECTIONS = 8
+DIB_MAX_FRAMES = 8
 
 
 @functools.cache
@@ -390,26 +390,28 @@ def skinning_kernels(scalar=wp.float32):
 
         ``twist`` (C,) holds a per-connection world twist (v, ω) applied to that connection's frame
         (zero for plain positions); Warp's reverse mode through this kernel gives the exact blocks
-        of G. Vertices have at most DIB_MAX_CONNECTIONS connections (checked by the caller).
+        of G. Connections are sorted frames first, and a vertex has at most DIB_MAX_FRAMES frame
+        connections (checked by the caller); the frame loops are static so that they differentiate.
         """
         v = wp.tid()
         p = p0[v]
         c0 = start[v]
         c1 = start[v + 1]
         acc = p
+        for c in range(c0, c1):  # point connections: no twist, nothing to differentiate
+            m = conn[c]
+            if m < 0:
+                j = -1 - m
+                acc = acc + weight[c] * (x_pts[j] - X_pts[j])
         r = quat(zero, zero, zero, zero)
         d = quat(zero, zero, zero, zero)
         W = zero
         pivot = quat(zero, zero, zero, scalar(1.0))
         have = int(0)
-        for k in range(DIB_MAX_CONNECTIONS):
+        for k in range(DIB_MAX_FRAMES):
             c = wp.min(c0 + k, c1 - 1)
             m = conn[c]
-            live = c0 + k < c1
-            if live and m < 0:
-                j = -1 - m
-                acc = acc + weight[c] * (x_pts[j] - X_pts[j])
-            if live and m >= 0:
+            if c0 + k < c1 and m >= 0:
                 rk, dk = twisted_delta(dq_r[m], dt[m], wp.transform_get_translation(pose[m]) - dt[m], twist[c])
                 if have == 0:
                     pivot = rk
@@ -428,7 +430,7 @@ def skinning_kernels(scalar=wp.float32):
             for it in range(DIB_ITERATIONS):
                 xa = vec3(zero)
                 xb = vec3(zero)
-                for k in range(DIB_MAX_CONNECTIONS):
+                for k in range(DIB_MAX_FRAMES):
                     c = wp.min(c0 + k, c1 - 1)
                     m = conn[c]
                     if c0 + k < c1 and m >= 0:

@@ -320,7 +320,7 @@ def test_dib_converges_to_the_screw_average(wp):
     err3, err0 = np.abs(got - many).max(), np.abs(dlb - many).max()
     print(f"DIB distance to the fixed point: DLB start {err0:.3g} m, after 3 iterations {err3:.3g} m")
     assert err3 < 1e-3 * np.abs(many).max() and err0 > 10 * err3
-    with pytest.raises(InputError, match="at most 8 connections"):
+    with pytest.raises(InputError, match="at most 8 frames"):
         w9 = make_skin_weights(1, num_frames=9, frames=(np.zeros(9, int), np.arange(9), np.full(9, 1 / 9)))
         Skin(np.zeros((1, 3)), w9, frame_rest_poses=np.tile([0, 0, 0, 0, 0, 0, 1.0], (9, 1)), blending="dib")
 

@@ -121,13 +121,14 @@ class Skin:
         self.scatter_copies = 256 if (dev.is_cuda and F) else 1
         self._private = None
         if self.mode == 2:
-            from ..kernels.skinning import DIB_MAX_CONNECTIONS
+            from ..kernels.skinning import DIB_MAX_FRAMES
 
-            counts = np.diff(weights.start)
-            if len(counts) and counts.max() > DIB_MAX_CONNECTIONS:
-                v = int(np.argmax(counts))
-                raise InputError(f"dib blending supports at most {DIB_MAX_CONNECTIONS} connections per vertex; "
-                                 f"vertex {v} has {int(counts[v])} (cap the influences)")
+            vert = np.repeat(np.arange(len(p0)), np.diff(weights.start))
+            frames = np.bincount(vert[weights.master >= 0], minlength=len(p0))
+            if len(frames) and frames.max() > DIB_MAX_FRAMES:
+                v = int(np.argmax(frames))
+                raise InputError(f"dib blending supports at most {DIB_MAX_FRAMES} frames per vertex; "
+                                 f"vertex {v} has {int(frames[v])} (cap the influences)")
             self._twist = wp.zeros(weights.num_connections, dtype=K.vec6, device=dev)
 
     # ------------------------------------------------------------------ inputs
