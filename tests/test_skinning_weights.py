@@ -142,3 +142,28 @@ def test_candy_wrapper_linear_collapses_dual_quaternion_keeps_area(wp):
 def test_negligible_influences_are_dropped():
     W = distance_weights(np.array([[1.0, 2.0, 1e4]]), "inverse-square")
     assert W[0, 2] == 0.0 and np.isclose(W.sum(), 1.0)  # (1/1e4)² = 1e-8 of the largest
+
+
+@pytest.mark.parametrize("mesher", ["hex", "tet"])
+@pytest.mark.parametrize("connection", ["element", "displacement"])
+def test_frame_and_fem_skin_is_finite_and_at_rest_for_every_blending(wp, mesher, connection):
+    """A skin on a bone and an FEM (distance weights, 4 influences): with every blending the rest
+    state gives the rest skin and a moved state finite positions, Jacobian and scatter (regression:
+    vanishing frame weights once gave NaN with dual quaternions)."""
+    from warpskin.dynamics.meshing import box_hex_mesh, box_tet_mesh
+
+    skin_mesh = cylinder(radius=0.03, length=0.3)
+    bone = box((0.05, 0.02, 0.02), (0.05, 0.0, 0.0))
+    make = box_hex_mesh if mesher == "hex" else box_tet_mesh
+    nodes, els = make((4, 2, 2), (0.15, 0.05, 0.05), origin=(0.15, -0.025, -0.025))
+    w = compute_skin_weights(skin_mesh.points, frame_meshes=[bone], fems=[FemMaster(nodes, els)], max_influences=4, connection=connection)
+    T0 = np.array([[0.05, 0, 0, 0, 0, 0, 1.0]])
+    T = T0.copy()
+    T[0, 3:] = [0, 0, np.sin(0.2), np.cos(0.2)]
+    for blending in ("linear", "dual-quaternion", "dib"):
+        s = Skin(skin_mesh.points, w, frame_rest_poses=T0, point_rest_positions=nodes, blending=blending)
+        assert np.abs(s.positions(T0, nodes) - skin_mesh.points).max() < 1e-6
+        x = s.positions(T, nodes + 0.01)
+        G = s.jacobian(T, nodes + 0.01)
+        wr, pf = s.scatter_forces(np.ones_like(x), T, nodes + 0.01)
+        assert np.isfinite(x).all() and np.isfinite(G.data).all() and np.isfinite(wr).all() and np.isfinite(pf).all()
