@@ -19,6 +19,8 @@ __version__ = "0.1.0"
 _LAZY = {
     "AreaFunctionTracker": ".acoustics",
     "Control": ".dynamics.model",
+    "cap_holes": ".io.trimesh",
+    "flipped": ".io.trimesh",
     "CorotatedLinearMaterial": ".dynamics.materials",
     "CoupledSolver": ".coupling",
     "SkinFluid": ".coupling",

@@ -138,3 +138,68 @@ def read_obj(path: str | os.PathLike, *, scale: float = 1.0, name: str | None = 
     if not np.isfinite(pts).all():
         raise InputError(f"{path}: non-finite vertex coordinates")
     return TriMesh(pts, np.asarray(faces, dtype=np.int64), name=name or os.path.basename(path))
+
+
+def boundary_loops(faces: np.ndarray) -> list[np.ndarray]:
+    """The boundary loops of a manifold triangle mesh, each as vertex indices (k,) in the order of
+    the faces' winding along the boundary edges. Raises :class:`MeshError` if a boundary vertex has
+    more than one outgoing boundary edge (a pinched boundary)."""
+    f = np.asarray(faces, np.int64)
+    directed = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    und = np.sort(directed, axis=1)
+    _, inv, counts = np.unique(und, axis=0, return_inverse=True, return_counts=True)
+    bnd = directed[counts[inv.reshape(-1)] == 1]
+    nxt = {}
+    for a, b in bnd:
+        if int(a) in nxt:
+            raise MeshError(f"boundary vertex {int(a)} has two outgoing boundary edges (pinched boundary)")
+        nxt[int(a)] = int(b)
+    loops, seen = [], set()
+    for s in nxt:
+        if s in seen:
+            continue
+        loop, v = [], s
+        while v not in seen:
+            seen.add(v)
+            loop.append(v)
+            v = nxt.get(v)
+            if v is None:
+                raise MeshError(f"open boundary chain at vertex {loop[-1]}")
+        loops.append(np.asarray(loop, np.int64))
+    return loops
+
+
+def connected_components(faces: np.ndarray, n_points: int) -> np.ndarray:
+    """Component label (n_faces,) of each face (faces sharing a vertex are connected)."""
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import connected_components as cc
+
+    f = np.asarray(faces, np.int64)
+    m = len(f)
+    rows = np.repeat(np.arange(m), 3)
+    A = sp.csr_matrix((np.ones(3 * m), (rows, f.ravel())), shape=(m, n_points))
+    _, labels = cc(A @ A.T, directed=False)
+    return labels
+
+
+def cap_holes(mesh: TriMesh) -> TriMesh:
+    """Close every boundary loop of ``mesh`` with a fan of triangles around the loop's centroid,
+    wound consistently with the mesh (each boundary edge a→b gets the cap triangle b, a, c). The
+    result is watertight if the input is manifold; caps of strongly non-planar loops may
+    self-intersect (check the result's use)."""
+    loops = boundary_loops(mesh.faces)
+    pts = [mesh.points]
+    faces = [mesh.faces]
+    n = len(mesh.points)
+    for loop in loops:
+        c = n
+        n += 1
+        pts.append(mesh.points[loop].mean(0, keepdims=True))
+        a, b = loop, np.roll(loop, -1)
+        faces.append(np.stack([b, a, np.full(len(loop), c)], axis=1))
+    return TriMesh(np.concatenate(pts), np.concatenate(faces), name=f"{mesh.name} (capped)")
+
+
+def flipped(mesh: TriMesh) -> TriMesh:
+    """The same surface with every face's winding reversed (normals flipped)."""
+    return TriMesh(mesh.points, mesh.faces[:, [0, 2, 1]], name=mesh.name)
