@@ -64,7 +64,7 @@ class Airway(Scene):
                               max_influences=4, name="airway")
         self.solver = CoupledSolver(self.model, skins=[self.skin], refactor_every=10)
         self.state = self.model.state()
-        self.state.skin_points = {"airway": self.skin.positions(self.state.node_q, self.state.body_q)}
+        self.solver.update_skin_points(self.state)
         self.control = self.model.control()
         self.rigid = rigid
         self.voice = SkinVoice(skin_mesh.faces, len(skin_mesh.points), airway_centreline(), lips_first=True)

@@ -56,7 +56,7 @@ class Figure2(Scene):
             skins.append(c["skin"])
         self.solver = CoupledSolver(self.model, skins=skins)
         self.state = self.model.state()
-        self.state.skin_points = {s.name: s.positions(self.state.node_q, self.state.body_q) for s in skins}
+        self.solver.update_skin_points(self.state)
         self.control = self.model.control()
         self.fvec = np.array([0.0, 0.0, -self.p["force"]])
         self._apply_forces()

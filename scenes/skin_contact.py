@@ -44,7 +44,7 @@ class SkinContact(Scene):
         self.cube, self.pad = cube, pad
         self.surface = fem_surface(E)
         self.state = self.model.state()
-        self.state.skin_points = {"skin": self.skin.positions(self.state.node_q, self.state.body_q)}
+        self.solver.update_skin_points(self.state)
         self.control = self.model.control()
         self.max_force = 0.0
 

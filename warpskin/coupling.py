@@ -222,6 +222,7 @@ class CoupledSolver(ImplicitEulerSolver):
         self._check_springs()
         self.contact_pairs = list(contact_pairs)
         s0 = model.state()
+        self._geometry_cache = {}
         for a, b in self.contact_pairs:
             # the inside test (winding number) of the receiving mesh needs it watertight
             TriMesh(self._coll_points(b, s0.node_q, s0.body_q), b.faces, name=b.name).require_closed(
@@ -236,11 +237,28 @@ class CoupledSolver(ImplicitEulerSolver):
         self._N = None
 
     # ------------------------------------------------------------------ geometry of collidables
+    def _skin_geometry(self, ms: ModelSkin, x, body_q):
+        """(positions (V, 3), Jacobian (3V, ndof)) of a skin at one configuration, computed once per
+        solve and shared by contacts, markers and springs (the Jacobian only when first asked for)."""
+        key = ms.name
+        cache = self._geometry_cache
+        if key not in cache:
+            cache[key] = [ms.positions(x, body_q), None]
+        if cache[key][1] is None:
+            cache[key][1] = ms.jacobian(x, body_q, self.ndof)
+        return cache[key]
+
+    def _skin_points(self, ms: ModelSkin, x, body_q):
+        cache = self._geometry_cache
+        if ms.name not in cache:
+            cache[ms.name] = [ms.positions(x, body_q), None]
+        return cache[ms.name][0]
+
     def _coll_points(self, c: Collidable, x, body_q):
         from .dynamics.rigid import quat_to_matrix
 
         if c.kind == "skin":
-            return c.skin.positions(x, body_q)
+            return self._skin_points(c.skin, x, body_q)
         if c.kind == "body":
             return body_q[c.body, :3] + c.local_points @ quat_to_matrix(body_q[c.body, 3:]).T
         return x[c.nodes]
@@ -249,26 +267,30 @@ class CoupledSolver(ImplicitEulerSolver):
         """Velocity Jacobian (3k, ndof) of vertices ``verts`` of collidable ``c`` at positions ``pts``."""
         k = len(verts)
         if c.kind == "skin":
-            return c.skin.jacobian(x, body_q, self.ndof, verts)
+            J = self._skin_geometry(c.skin, x, body_q)[1]
+            return J[(3 * np.asarray(verts)[:, None] + np.arange(3)).ravel()]
         if c.kind == "fem":
             nd = c.nodes[verts]
             rows = np.arange(3 * k)
             cols = (3 * nd[:, None] + np.arange(3)).ravel()
             return sp.csr_matrix((np.ones(3 * k), (rows, cols)), shape=(3 * k, self.ndof))
-        r = pts - body_q[c.body, :3]
-        d = self.n3 + 6 * c.body
+        return self._body_point_jacobian(c.body, pts - body_q[c.body, :3])
+
+    def _body_point_jacobian(self, b, r):
+        """Velocity Jacobian (3k, ndof) of points at offsets r (k, 3) from body b's origin: [I, −[r]×]."""
+        r = np.asarray(r, np.float64).reshape(-1, 3)
+        k = len(r)
         blocks = np.zeros((k, 3, 6))
         blocks[:, :, :3] = np.eye(3)
-        blocks[:, 0, 4], blocks[:, 0, 5] = r[:, 2], -r[:, 1]
-        blocks[:, 1, 3], blocks[:, 1, 5] = -r[:, 2], r[:, 0]
-        blocks[:, 2, 3], blocks[:, 2, 4] = r[:, 1], -r[:, 0]
+        blocks[:, :, 3:] = -np.array([_skew(ri) for ri in r]).reshape(k, 3, 3)
         rows = np.repeat(np.arange(3 * k), 6)
-        cols = np.tile(d + np.arange(6), 3 * k)
+        cols = np.tile(self.n3 + 6 * b + np.arange(6), 3 * k)
         return sp.csr_matrix((blocks.ravel(), (rows, cols)), shape=(3 * k, self.ndof))
 
     # ------------------------------------------------------------------ springs and muscles on the skin
     def _check_springs(self):
         s0 = self.model.state()
+        self._geometry_cache = {}
         for i, sp_ in enumerate(self.skin_springs):
             if sp_.kind not in ("spring", "muscle"):
                 raise InputError(f"skin spring {i}: kind must be 'spring' or 'muscle', got {sp_.kind!r}")
@@ -305,21 +327,17 @@ class CoupledSolver(ImplicitEulerSolver):
             if not 0 <= b < self.model.body_count:
                 raise InputError(f"spring end: unknown body {b}")
             r = quat_to_matrix(body_q[b, 3:]) @ np.asarray(end[2], np.float64).reshape(3)
-            J = None
-            if jac:
-                blk = np.hstack([np.eye(3), -_skew(r)])
-                J = sp.csr_matrix((blk.ravel(), (np.repeat(np.arange(3), 6), np.tile(self.n3 + 6 * b + np.arange(6), 3))), shape=(3, self.ndof))
-            return body_q[b, :3] + r, J
+            return body_q[b, :3] + r, (self._body_point_jacobian(b, r) if jac else None)
         if kind == "marker":
             ms = self._skin(end[1])
             k = int(end[2])
             if ms.markers is None or not 0 <= k < len(ms.markers):
                 raise InputError(f"spring end: skin {end[1]!r} has no marker {k}")
-            pos = ms.markers.positions(ms.positions(x, body_q))[k]
+            pos = ms.markers.positions(self._skin_points(ms, x, body_q))[k]
             J = None
             if jac:
                 S = ms.markers.selection()[3 * k : 3 * k + 3]
-                J = (S @ ms.jacobian(x, body_q, self.ndof)).tocsr()
+                J = (S @ self._skin_geometry(ms, x, body_q)[1]).tocsr()
             return pos, J
         raise InputError(f"spring end kind must be world, node, body or marker, got {kind!r}")
 
@@ -414,6 +432,7 @@ class CoupledSolver(ImplicitEulerSolver):
 
     # ------------------------------------------------------------------ solver hooks
     def _line_forces(self, x, bp, bq, control, f, h):
+        self._geometry_cache = {}  # a new configuration: skin positions and Jacobians are recomputed
         out = super()._line_forces(x, bp, bq, control, f, h)
         body_q = np.hstack([bp, bq]) if self.model.body_count else np.zeros((0, 7))
         gf = getattr(control, "generalized_forces", None)
@@ -499,8 +518,13 @@ class CoupledSolver(ImplicitEulerSolver):
 
     def step(self, state_in, state_out, control, dt):
         super().step(state_in, state_out, control, dt)
-        body_q = state_out.body_q
-        state_out.skin_points = {n: s.positions(state_out.node_q, body_q) for n, s in self.skins.items()}
+        self.update_skin_points(state_out)
+
+    def update_skin_points(self, state):
+        """Set ``state.skin_points`` {name: (V, 3) m} from the state's masters (done after every step;
+        call it for an initial state)."""
+        state.skin_points = {n: s.positions(state.node_q, state.body_q) for n, s in self.skins.items()}
+        return state
 
 
 def _tangents(n):
@@ -565,11 +589,6 @@ def _empty_contacts():
     out = {k: np.zeros((0, *shape), dt) for k, (dt, shape) in _CONTACT_FIELDS.items()}
     out.update(impulse=np.zeros(0), force=np.zeros((0, 3)))
     return out
-
-
-def skin_state_points(solver: CoupledSolver, state):
-    """Skin vertex positions {name: (V, 3)} for ``state`` (e.g. the initial state)."""
-    return {n: s.positions(state.node_q, state.body_q) for n, s in solver.skins.items()}
 
 
 class SkinFluid:

@@ -189,7 +189,7 @@ def run_case(case, V, F, device, repeat, with_numpy):
     out = wp.zeros(V, dtype=wp.vec3, device=skin.device)
     sync = lambda: wp.synchronize_device(skin.device)  # noqa: E731
     if case == "scatter":
-        f = rng_forces(V)
+        f = np.random.default_rng(5).normal(size=(V, 3))
         fw = wp.zeros(F, dtype=wp.types.vector(6, wp.float32), device=skin.device)
         pf = wp.zeros(max(P, 1), dtype=wp.vec3, device=skin.device)
         fd = wp.array(f.astype(np.float32), dtype=wp.vec3, device=skin.device)
@@ -241,10 +241,6 @@ def run_case(case, V, F, device, repeat, with_numpy):
         err = np.abs(got - want).max() / max(np.abs(want).max(), 1e-30)
         row.update({"numpy_ms": 1e3 * tn, "speedup": tn / t, "rel_err": err})
     return row
-
-
-def rng_forces(V):
-    return np.random.default_rng(5).normal(size=(V, 3))
 
 
 def main(args) -> int:

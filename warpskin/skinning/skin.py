@@ -95,7 +95,6 @@ class Skin:
         self.frame_rest_poses = T0
         self.point_rest_positions = X
         K, dev, s = self.K, self.device, self.np_dtype
-        s_dtype = s
         self._p0 = wp.array(p0.astype(s), dtype=K.vec3, device=dev)
         self._start = wp.array(weights.start, dtype=wp.int32, device=dev)
         counts = np.diff(weights.start)
@@ -105,7 +104,7 @@ class Skin:
         self._conn4 = self._weight4 = None
         if self._stride == 4:
             self._conn4 = wp.array(weights.master.reshape(-1, 4), dtype=wp.vec4i, device=dev)
-            self._weight4 = wp.array(weights.weight.reshape(-1, 4).astype(s_dtype), dtype=K.vec4, device=dev)
+            self._weight4 = wp.array(weights.weight.reshape(-1, 4).astype(s), dtype=K.vec4, device=dev)
         self._conn = wp.array(weights.master, dtype=wp.int32, device=dev)
         self._weight = wp.array(weights.weight.astype(s), dtype=self.scalar, device=dev)
         self._T0 = wp.array(T0.astype(s), dtype=K.transform, device=dev)
