@@ -118,19 +118,28 @@ def list_neighbors(
 def interpolate_points(
     p_begin: wp.array(dtype=wp.vec3),
     p_end: wp.array(dtype=wp.vec3),
-    fractions: wp.array(dtype=float),
-    k: int,
-    inv_duration: float,
+    step: wp.array(dtype=wp.int32),
+    substeps: wp.array(dtype=wp.int32),
+    inv_duration: wp.array(dtype=float),
     points: wp.array(dtype=wp.vec3),
     velocities: wp.array(dtype=wp.vec3),
 ):
-    """Mesh vertices at time fraction s = fractions[k] of a linear move p_begin → p_end lasting 1/inv_duration s."""
+    """Mesh vertices (m) at the end of sub-step step[0] of substeps[0], i.e. at time fraction
+    s = (step + 1) / substeps of a linear move p_begin → p_end lasting 1/inv_duration[0] s, and their
+    velocity (m/s). step[0] = −1 gives the start (s = 0). The counts live on the device so that one
+    captured CUDA graph serves every sub-step and every sub-step count."""
     i = wp.tid()
-    s = fractions[k]
+    s = float(step[0] + 1) / float(substeps[0])
     a = p_begin[i]
     b = p_end[i]
     points[i] = a + (b - a) * s
-    velocities[i] = (b - a) * inv_duration
+    velocities[i] = (b - a) * inv_duration[0]
+
+
+@wp.kernel
+def next_substep(step: wp.array(dtype=wp.int32)):
+    """Advance the device-side sub-step counter by one (launched with dim 1)."""
+    step[0] = step[0] + 1
 
 
 @wp.kernel

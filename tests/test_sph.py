@@ -299,6 +299,34 @@ def test_graph_captured_substeps_match_plain_stepping(wp):
     np.testing.assert_array_equal(out[0], out[1])
 
 
+def test_substep_graphs_are_reused_for_any_substep_count(wp):
+    """Sub-steps run as graphs of 1, 2, 4 … 64 steps whose schedule lives on the device: outer steps
+    of 5, 6 and 7 sub-steps need only the graphs of 1, 2 and 4 steps, and give bit-identical
+    particles to plain launches."""
+    from warpskin.sph.wcsph import _chunks
+
+    assert _chunks(214) == [64, 64, 64, 16, 4, 2] and _chunks(1) == [1] and _chunks(64) == [64]
+    for n in range(1, 300):
+        c = _chunks(n)
+        assert sum(c) == n and len(set(c)) == len(c) - c.count(64) + min(1, c.count(64))
+    dx = 0.01
+    p = FluidParams(dx=dx, viscosity=1e-3, max_speed=1.0)
+    x = seed_box((dx / 2,) * 3, (0.06 - dx / 2, 0.05, 0.04 - dx / 2), dx)
+    box = box_mesh((0, 0, 0), (0.06, 0.08, 0.04), spacing=dx)
+    out = []
+    for use_graph in (False, True):
+        s = WCSPHSolver(p, x, boundaries=[MeshBoundary(box, spacing=dx)], use_graph=use_graph)
+        dt = 0.9 * p.dt_limit(0.0)
+        for k in (5, 6, 7):
+            s.advance(k * dt, substeps=k)
+        assert s.graph_error is None and s.step_count == 18
+        if use_graph:
+            assert sorted(key[0] for key in s._graphs) == [1, 2, 4]
+        assert int(s.substep_index.numpy()[0]) == 7  # the last outer step's count
+        out.append(s.positions())
+    np.testing.assert_array_equal(out[0], out[1])
+
+
 def test_liquid_flows_around_an_obstacle_mesh(wp):
     """A column falls onto a closed sphere (an obstacle, liquid outside) in a closed tank: no particle
     ever enters the sphere (analytic check) or leaves the tank; a particle seeded in it is refused."""

@@ -86,7 +86,7 @@ class DFSPHSolver(WCSPHSolver):
             raise SimulationError(f"DFSPH: non-finite density error at step {self.step_count} (t = {self.time:.6g} s)")
         return it, err
 
-    def _substeps(self, duration, n, moving):
+    def _substeps(self, n, moving):
         wp = self.wp
         p = self.params
         g = wp.vec3(*self.gravity)
@@ -111,6 +111,6 @@ class DFSPHSolver(WCSPHSolver):
                     T.scatter_wall_forces(wp, self, b)
             v_adv = T.advection_velocity(wp, self, p)
             T.drift(wp, self, v_adv)
-            self._walls_to(k, duration, moving)
+            self._walls_to(moving)
             self.last_iterations = (it_div, it_rho)
             self.last_density_error = err

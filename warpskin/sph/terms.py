@@ -11,12 +11,18 @@ def update_boundary_particles(wp, b, xb, vb):
               inputs=[b.d_points, b.d_vel, b.d_faces, b.d_face, b.d_bary, b.offset], outputs=[xb, vb], device=b.device)
 
 
-def interpolate_mesh(wp, b, fractions, k: int, duration: float, refit: bool = True):
-    """Mesh of boundary ``b`` at fraction fractions[k] of its move over ``duration`` s; refits its BVH."""
+def interpolate_mesh(wp, b, step, substeps, inv_duration, refit: bool = True):
+    """Mesh of boundary ``b`` at the end of sub-step ``step[0]`` of ``substeps[0]`` of its move lasting
+    1/inv_duration[0] s (device arrays, read by the kernel); refits its BVH."""
     wp.launch(K.interpolate_points, dim=len(b._points),
-              inputs=[b.d_begin, b.d_end, fractions, k, 1.0 / duration], outputs=[b.d_points, b.d_vel], device=b.device)
+              inputs=[b.d_begin, b.d_end, step, substeps, inv_duration], outputs=[b.d_points, b.d_vel], device=b.device)
     if refit:
         b.wmesh.refit()
+
+
+def next_substep(wp, s):
+    """Advance the solver's device-side sub-step counter."""
+    wp.launch(K.next_substep, dim=1, inputs=[s.substep_index], device=s.device)
 
 
 def boundary_volumes(wp, s, p):

@@ -11,7 +11,10 @@ One sub-step (time t → t + dt, the walls at their positions at t):
    inside and gives it the wall velocity.
 
 :meth:`WCSPHSolver.advance` takes as many sub-steps as the CFL limit needs (including the walls'
-speed); on CUDA the sub-steps of an outer step are captured in a CUDA graph and replayed.
+speed). On CUDA they run as CUDA graphs of 1, 2, 4, … 64 sub-steps (n is split into such chunks):
+the time step, the sub-step count and the index of the current sub-step live in device arrays, so
+the few graphs captured on the first outer steps are replayed for every later one, whatever its
+sub-step count.
 """
 
 from __future__ import annotations
@@ -111,8 +114,11 @@ class WCSPHSolver:
         self._speed = wp.zeros(1, dtype=float, device=dev)
         self._bad = wp.zeros(1, dtype=wp.int32, device=dev)
         self._graphs = {}
-        self._fractions_by_n = {}
-        self._zero_fraction = wp.zeros(1, dtype=float, device=dev)
+        #: device-side schedule of the current outer step: sub-step index (0 … n−1), count n, 1/duration
+        self.substep_index = wp.zeros(1, dtype=wp.int32, device=dev)
+        self._substep_count = wp.ones(1, dtype=wp.int32, device=dev)
+        self._inv_duration = wp.zeros(1, dtype=float, device=dev)
+        self._start_index = wp.array([-1], dtype=wp.int32, device=dev)
         #: why graph capture was given up (None while it works or is not used)
         self.graph_error = None
         self.use_graph = self.device.is_cuda if use_graph is None else bool(use_graph)
@@ -196,7 +202,7 @@ class WCSPHSolver:
         u = max(u_fluid + self._speed_growth(duration), self.max_wall_speed(duration))
         limit = self._dt_limit(u)
         if substeps is None:
-            n = _graph_friendly(max(1, int(math.ceil(duration / limit * (1.0 - 1e-9)))))
+            n = max(1, int(math.ceil(duration / limit * (1.0 - 1e-9))))
         else:
             n = int(substeps)
             if n < 1:
@@ -209,26 +215,33 @@ class WCSPHSolver:
         self._prepare(duration, n, moving)
         # on the CPU a graph records kernels but not mesh refits: moving walls step without one there
         if self.use_graph and not (self.device.is_cpu and any(moving)):
-            key = (n, duration, moving, self.gravity, self.damping)
-            graph = self._graphs.get(key)
-            if graph is None:
-                # capturing also runs nothing: the graph is launched below
-                try:
-                    with self.wp.ScopedCapture(device=self.device) as cap:
-                        self._substeps(duration, n, moving)
-                except Exception as exc:  # a Warp build without capturable mesh refit / hash-grid build
-                    self.use_graph = False
-                    self.graph_error = f"{type(exc).__name__}: {exc}"
-                    cap = None
-                if cap is not None:
-                    graph = self._graphs[key] = cap.graph
-            if graph is not None:
-                self.wp.capture_launch(graph)
-            else:
-                self._substeps(duration, n, moving)
+            for chunk in _chunks(n):
+                graph = self._graph(chunk, moving)
+                if graph is None:  # capture failed: plain launches from here on
+                    self._substeps(chunk, moving)
+                else:
+                    self.wp.capture_launch(graph)
         else:
-            self._substeps(duration, n, moving)
+            self._substeps(n, moving)
         self._finish(duration, n, moving)
+
+    def _graph(self, chunk: int, moving: tuple):
+        """The CUDA graph of ``chunk`` sub-steps (captured on first use), or None once capture failed."""
+        if not self.use_graph:
+            return None
+        key = (chunk, moving, self.gravity, self.damping)
+        graph = self._graphs.get(key)
+        if graph is None:
+            # capturing runs nothing: the caller launches the graph
+            try:
+                with self.wp.ScopedCapture(device=self.device) as cap:
+                    self._substeps(chunk, moving)
+            except Exception as exc:  # a Warp build without capturable mesh refit / hash-grid build
+                self.use_graph = False
+                self.graph_error = f"{type(exc).__name__}: {exc}"
+                return None
+            graph = self._graphs[key] = cap.graph
+        return graph
 
     def _speed_growth(self, duration: float) -> float:
         """Allowance (m/s) for the speed gained during the step (WCSPH: none, c0 dominates dt)."""
@@ -240,11 +253,9 @@ class WCSPHSolver:
     def _prepare(self, duration, n, moving):
         wp = self.wp
         self.dt.fill_(duration / n)
-        # one fractions array per sub-step count: captured graphs keep pointing at theirs
-        if n not in self._fractions_by_n:
-            self._fractions_by_n[n] = wp.array(((np.arange(n) + 1.0) / n).astype(np.float32), dtype=float,
-                                               device=self.device)
-        self._fractions = self._fractions_by_n[n]
+        self.substep_index.zero_()
+        self._substep_count.fill_(n)
+        self._inv_duration.fill_(1.0 / duration)
         for b, mv in zip(self.boundaries, moving):
             b.d_hits.zero_()
             b.d_force.zero_()
@@ -252,10 +263,11 @@ class WCSPHSolver:
                 wp.copy(b.d_begin, b.d_points)
                 b.d_end.assign(b._target.astype(np.float32))
                 # the wall velocity holds from the first sub-step on (positions unchanged at s = 0)
-                T.interpolate_mesh(wp, b, self._zero_fraction, 0, duration, refit=False)
+                T.interpolate_mesh(wp, b, self._start_index, self._substep_count, self._inv_duration, refit=False)
                 T.update_boundary_particles(wp, b, self.xb, self.vb)
 
-    def _substeps(self, duration, n, moving):
+    def _substeps(self, n, moving):
+        """Launch n sub-steps, starting at the device-side sub-step index (capturable)."""
         wp = self.wp
         p = self.params
         g = wp.vec3(*self.gravity)
@@ -273,16 +285,17 @@ class WCSPHSolver:
             T.kick(wp, self, g, self.damping)
             v_adv = T.advection_velocity(wp, self, p)
             T.drift(wp, self, v_adv)
-            self._walls_to(k, duration, moving)
+            self._walls_to(moving)
 
-    def _walls_to(self, k, duration, moving):
-        """Move the walls to the end of sub-step k, then guard the particles against them."""
+    def _walls_to(self, moving):
+        """Move the walls to the end of the current sub-step, guard the particles against them, and
+        advance the device-side sub-step index."""
         wp = self.wp
         p = self.params
         if any(moving):
             for b, mv in zip(self.boundaries, moving):
                 if mv:
-                    T.interpolate_mesh(wp, b, self._fractions, k, duration)
+                    T.interpolate_mesh(wp, b, self.substep_index, self._substep_count, self._inv_duration)
                     T.update_boundary_particles(wp, b, self.xb, self.vb)
             self._boundary_volumes()
         for b in self.boundaries:
@@ -290,6 +303,7 @@ class WCSPHSolver:
                 m = b.guard_margin if b.guard_margin is not None else 0.25 * p.dx
                 # a particle moves < cfl·h per sub-step: only those within m + h of a wall can need the guard
                 T.guard(wp, self, b, m, m + p.h)
+        T.next_substep(wp, self)
 
     def _finish(self, duration, n, moving):
         from ..kernels import sph as K
@@ -371,12 +385,15 @@ class WCSPHSolver:
         return boundary.d_force.numpy().astype(np.float64) / max(1, self.last_substeps)
 
 
-def _graph_friendly(n: int) -> int:
-    """Round a CFL sub-step count up to one of a few values per octave (n ≤ 8 exactly; above, to a
-    multiple of 2^(⌊log2 n⌋ − 2)), so that a CUDA graph captured for one outer step is reused by the
-    next ones instead of being captured and instantiated again whenever the count changes by one
-    (at most 25 % more, smaller, sub-steps)."""
-    if n <= 8:
-        return n
-    step = 1 << (n.bit_length() - 3)
-    return -(-n // step) * step
+def _chunks(n: int, largest: int = 64) -> list[int]:
+    """Split n sub-steps into graph sizes: as many ``largest`` as fit, then the binary digits of the
+    rest (n = 214 → 64, 64, 64, 16, 4, 2), so at most 7 distinct graphs ever exist."""
+    out = [largest] * (n // largest)
+    rest = n % largest
+    bit = largest >> 1
+    while rest:
+        if rest & bit:
+            out.append(bit)
+            rest -= bit
+        bit >>= 1
+    return out
