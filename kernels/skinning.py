@@ -144,8 +144,17 @@ def skinning_kernels(scalar=wp.float32):
         dt: wp.array(dtype=vec3),
         dq_r: wp.array(dtype=quat),
         dq_d: wp.array(dtype=quat),
+        lbs_tab: wp.array2d(dtype=scalar),
+        dq_tab: wp.array2d(dtype=scalar),
     ):
-        """ΔT_k = T_k T0_k⁻¹ of each frame as a rotation matrix, a translation and a dual quaternion."""
+        """ΔT_k = T_k T0_k⁻¹ of each frame as a rotation matrix, a translation and a dual quaternion,
+        and the same as the column k of two structure-of-arrays tables read by the position kernels:
+        ``lbs_tab`` (12, F) = the rows of [ΔR | Δt], ``dq_tab`` (8, F) = (r, d) of the dual quaternion.
+
+        Why tables: a warp's 32 vertices gather their frames at random, and each load instruction
+        costs one L1 pass per distinct cache line it touches. One row of a table spans F·4 bytes
+        (two lines for 64 frames) where an array of mat33 spans F·36; on an H100 this took 10⁶-vertex
+        skinning from 32 to ~2x µs (see docs/benchmarks.md)."""
         k = wp.tid()
         q = wp.transform_get_rotation(pose[k])
         q0 = wp.transform_get_rotation(rest_pose[k])
@@ -155,7 +164,16 @@ def skinning_kernels(scalar=wp.float32):
         dR[k] = wp.quat_to_matrix(r)
         dt[k] = t
         dq_r[k] = r
-        dq_d[k] = half * pure(t) * r
+        d = half * pure(t) * r
+        dq_d[k] = d
+        R = wp.quat_to_matrix(r)
+        for i in range(3):
+            for j in range(3):
+                lbs_tab[3 * i + j, k] = R[i, j]
+            lbs_tab[9 + i, k] = t[i]
+        for c in range(4):
+            dq_tab[c, k] = r[c]
+            dq_tab[4 + c, k] = d[c]
 
     @wp.func(module=module)
     def conn_range(v: int, stride: int, start: wp.array(dtype=wp.int32)):
@@ -172,16 +190,19 @@ def skinning_kernels(scalar=wp.float32):
         m: wp.int32,
         w: scalar,
         p: vec3,
-        dR: wp.array(dtype=mat33),
-        dt: wp.array(dtype=vec3),
+        T: wp.array2d(dtype=scalar),
         x_pts: wp.array(dtype=vec3),
         X_pts: wp.array(dtype=vec3),
     ):
-        # one connection's displacement with linear blending: w (ΔT p0 − p0) or w (x_j − X_j)
+        # one connection's displacement with linear blending: w (ΔT p0 − p0) or w (x_j − X_j);
+        # ΔT is column m of the (12, F) table [ΔR row-major | Δt]
         if m < 0:
             j = -1 - m
             return w * (x_pts[j] - X_pts[j])
-        return w * (dR[m] @ p + dt[m] - p)
+        q = vec3(T[0, m] * p[0] + T[1, m] * p[1] + T[2, m] * p[2] + T[9, m],
+                 T[3, m] * p[0] + T[4, m] * p[1] + T[5, m] * p[2] + T[10, m],
+                 T[6, m] * p[0] + T[7, m] * p[1] + T[8, m] * p[2] + T[11, m])
+        return w * (q - p)
 
     @wp.func(module=module)
     def dq_term(
@@ -193,8 +214,7 @@ def skinning_kernels(scalar=wp.float32):
         W: scalar,
         pivot: quat,
         have_pivot: int,
-        dq_r: wp.array(dtype=quat),
-        dq_d: wp.array(dtype=quat),
+        Q: wp.array2d(dtype=scalar),
         x_pts: wp.array(dtype=vec3),
         X_pts: wp.array(dtype=vec3),
     ):
@@ -203,14 +223,14 @@ def skinning_kernels(scalar=wp.float32):
         if m < 0:
             j = -1 - m
             return acc + w * (x_pts[j] - X_pts[j]), r, d, W, pivot, have_pivot
-        q = dq_r[m]
+        q = quat(Q[0, m], Q[1, m], Q[2, m], Q[3, m])
         piv = pivot
         if have_pivot == 0:
             piv = q
         s = w
         if qdot(q, piv) < zero:
             s = -w
-        return acc, r + s * q, d + s * dq_d[m], W + w, piv, 1
+        return acc, r + s * q, d + s * quat(Q[4, m], Q[5, m], Q[6, m], Q[7, m]), W + w, piv, 1
 
     @wp.func(module=module)
     def dq_finish(p: vec3, acc: vec3, r: quat, d: quat, W: scalar):
@@ -225,8 +245,7 @@ def skinning_kernels(scalar=wp.float32):
         start: wp.array(dtype=wp.int32),
         conn: wp.array(dtype=wp.int32),
         weight: wp.array(dtype=scalar),
-        dR: wp.array(dtype=mat33),
-        dt: wp.array(dtype=vec3),
+        lbs_tab: wp.array2d(dtype=scalar),
         x_pts: wp.array(dtype=vec3),
         X_pts: wp.array(dtype=vec3),
         out: wp.array(dtype=vec3),
@@ -241,7 +260,7 @@ def skinning_kernels(scalar=wp.float32):
         p = p0[v]
         acc = p
         for c in range(c0, c1):
-            acc = acc + lbs_term(conn[c], weight[c], p, dR, dt, x_pts, X_pts)
+            acc = acc + lbs_term(conn[c], weight[c], p, lbs_tab, x_pts, X_pts)
         out[v] = acc
 
     vec4 = wp.types.vector(4, scalar)
@@ -251,8 +270,7 @@ def skinning_kernels(scalar=wp.float32):
         p0: wp.array(dtype=vec3),
         conn4: wp.array(dtype=wp.vec4i),
         weight4: wp.array(dtype=vec4),
-        dR: wp.array(dtype=mat33),
-        dt: wp.array(dtype=vec3),
+        lbs_tab: wp.array2d(dtype=scalar),
         x_pts: wp.array(dtype=vec3),
         X_pts: wp.array(dtype=vec3),
         out: wp.array(dtype=vec3),
@@ -265,7 +283,7 @@ def skinning_kernels(scalar=wp.float32):
         ws = weight4[v]
         acc = p
         for k in range(4):
-            acc = acc + lbs_term(ms[k], ws[k], p, dR, dt, x_pts, X_pts)
+            acc = acc + lbs_term(ms[k], ws[k], p, lbs_tab, x_pts, X_pts)
         out[v] = acc
 
     @wp.kernel(module=module)
@@ -275,8 +293,7 @@ def skinning_kernels(scalar=wp.float32):
         start: wp.array(dtype=wp.int32),
         conn: wp.array(dtype=wp.int32),
         weight: wp.array(dtype=scalar),
-        dq_r: wp.array(dtype=quat),
-        dq_d: wp.array(dtype=quat),
+        dq_tab: wp.array2d(dtype=scalar),
         x_pts: wp.array(dtype=vec3),
         X_pts: wp.array(dtype=vec3),
         out: wp.array(dtype=vec3),
@@ -293,7 +310,7 @@ def skinning_kernels(scalar=wp.float32):
         pivot = quat(zero, zero, zero, scalar(1.0))
         have = int(0)
         for c in range(c0, c1):
-            acc, r, d, W, pivot, have = dq_term(conn[c], weight[c], acc, r, d, W, pivot, have, dq_r, dq_d, x_pts, X_pts)
+            acc, r, d, W, pivot, have = dq_term(conn[c], weight[c], acc, r, d, W, pivot, have, dq_tab, x_pts, X_pts)
         out[v] = dq_finish(p, acc, r, d, W)
 
     @wp.kernel(module=module)
@@ -301,8 +318,7 @@ def skinning_kernels(scalar=wp.float32):
         p0: wp.array(dtype=vec3),
         conn4: wp.array(dtype=wp.vec4i),
         weight4: wp.array(dtype=vec4),
-        dq_r: wp.array(dtype=quat),
-        dq_d: wp.array(dtype=quat),
+        dq_tab: wp.array2d(dtype=scalar),
         x_pts: wp.array(dtype=vec3),
         X_pts: wp.array(dtype=vec3),
         out: wp.array(dtype=vec3),
@@ -319,7 +335,7 @@ def skinning_kernels(scalar=wp.float32):
         pivot = quat(zero, zero, zero, scalar(1.0))
         have = int(0)
         for k in range(4):
-            acc, r, d, W, pivot, have = dq_term(ms[k], ws[k], acc, r, d, W, pivot, have, dq_r, dq_d, x_pts, X_pts)
+            acc, r, d, W, pivot, have = dq_term(ms[k], ws[k], acc, r, d, W, pivot, have, dq_tab, x_pts, X_pts)
         out[v] = dq_finish(p, acc, r, d, W)
 
     @wp.func(module=module)

@@ -206,7 +206,7 @@ def fluid_density(
     rho: wp.array(dtype=float),
 ):
     """ρ_i = Σ_j m W_ij + Σ_b ψ_b W_ib (kg/m³)."""
-    i = wp.tid()
+    i = wp.hash_grid_point_id(fgrid, wp.tid())  # threads in grid-cell order: coherent neighbour loops
     xi = x[i]
     r = float(0.0)
     for s in range(shifts.shape[0]):
@@ -261,7 +261,7 @@ def pressure_accel(
 
     The boundary term is Akinci et al. 2012's (the wall takes the fluid particle's own pressure);
     κ ≈ 1 makes a uniform pressure exert no net force on a particle beside a flat wall."""
-    i = wp.tid()
+    i = wp.hash_grid_point_id(fgrid, wp.tid())  # threads in grid-cell order: coherent neighbour loops
     xi = x[i]
     di = p[i] / (rho[i] * rho[i])
     dib = kappa * di
@@ -312,7 +312,7 @@ def viscosity_accel(
     a_i += Σ_j m (μ+μ)(x_ij·∇W_ij) v_ij / (ρ_i ρ_j (r² + 0.01h²)) + Σ_b ψ_b (μ+μ_w)(x_ib·∇W_ib) v_ib / (ρ_i ρ0 (r² + 0.01h²)),
 
     μ the dynamic viscosity (Pa·s), h = H/2, v_b the wall velocity; μ_w = 0 gives a free-slip wall."""
-    i = wp.tid()
+    i = wp.hash_grid_point_id(fgrid, wp.tid())  # threads in grid-cell order: coherent neighbour loops
     xi = x[i]
     vi = v[i]
     ri = rho[i]
@@ -354,7 +354,7 @@ def xsph_velocity(
     v_adv: wp.array(dtype=wp.vec3),
 ):
     """XSPH (Monaghan 1989) advection velocity v̂_i = v_i + ε Σ_j 2m/(ρ_i+ρ_j) (v_j − v_i) W_ij (m/s)."""
-    i = wp.tid()
+    i = wp.hash_grid_point_id(fgrid, wp.tid())  # threads in grid-cell order: coherent neighbour loops
     xi = x[i]
     vi = v[i]
     dv = wp.vec3(0.0)
@@ -452,11 +452,13 @@ def mesh_guard(
 
     keep_inside = 1: the fluid belongs inside the mesh (a container); 0: outside (an obstacle).
     Only particles within ``max_dist`` (m) of the wall are looked at; the side comes from the
-    generalised winding number (robust at edges and corners; the mesh needs support_winding_number).
-    hits[0] counts the corrected particles."""
+    angle-weighted pseudo-normal at the closest point (exact for a closed, consistently oriented
+    mesh, edges and corners included, and local: it costs one closest-point query, where the
+    winding number visits the whole mesh — 30× the time of the rest of a sub-step for the bolus).
+    The leak counter keeps the winding number. hits[0] counts the corrected particles."""
     i = wp.tid()
     xi = x[i]
-    q = wp.mesh_query_point_sign_winding_number(mesh, xi, max_dist)
+    q = wp.mesh_query_point_sign_normal(mesh, xi, max_dist)
     if q.result:
         cp = wp.mesh_eval_position(mesh, q.face, q.u, q.v)
         n = wp.mesh_eval_face_normal(mesh, q.face)  # outward for an outward-oriented mesh
@@ -557,7 +559,7 @@ def dfsph_alpha(
     alpha: wp.array(dtype=float),
 ):
     """α_i = ρ_i / (|Σ_j m∇W_ij + Σ_b ψ_b∇W_ib|² + Σ_j |m∇W_ij|²) (m⁵/kg)."""
-    i = wp.tid()
+    i = wp.hash_grid_point_id(fgrid, wp.tid())  # threads in grid-cell order: coherent neighbour loops
     xi = x[i]
     gsum = wp.vec3(0.0)
     g2 = float(0.0)
@@ -604,7 +606,7 @@ def density_rate(
     drho: wp.array(dtype=float),
 ):
     """Dρ_i/Dt = Σ_j m (v_i − v_j)·∇W_ij + Σ_b ψ_b (v_i − v_b)·∇W_ib (kg/m³/s)."""
-    i = wp.tid()
+    i = wp.hash_grid_point_id(fgrid, wp.tid())  # threads in grid-cell order: coherent neighbour loops
     xi = x[i]
     vi = v[i]
     r_ = float(0.0)
@@ -682,7 +684,7 @@ def dfsph_correct_velocity(
     v: wp.array(dtype=wp.vec3),
 ):
     """v_i −= dt (Σ_j m (κ_i/ρ_i + κ_j/ρ_j) ∇W_ij + Σ_b ψ_b (κ_i/ρ_i) ∇W_ib) (m/s)."""
-    i = wp.tid()
+    i = wp.hash_grid_point_id(fgrid, wp.tid())  # threads in grid-cell order: coherent neighbour loops
     xi = x[i]
     ki = kappa[i] / rho[i]
     dv = wp.vec3(0.0)

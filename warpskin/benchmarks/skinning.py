@@ -160,10 +160,13 @@ def numpy_scatter(p0, master, w, deltas, T, f, F):
 
 
 # ----------------------------------------------------------------------------- Warp
-def bytes_moved(case, V, F, P, nc):
-    per_vertex = 12 + 4 + 12  # p0, start, output (or the force input for the scatter)
+def bytes_moved(case, V, F, P, nc, csr=False):
+    """Bytes the kernel must read or write at least once: per vertex p0 and the output (or the
+    force input of the scatter), the CSR offsets only when the kernel reads them (``csr``; a fixed
+    stride of 4 does not), per connection a master index and a weight, and the master tables."""
+    per_vertex = 12 + 12 + (4 if csr else 0)
     conn = nc * (4 + 4)
-    masters = F * (36 + 12 + 32 + 28) + (P * 24 if case in ("point", "mixed") else 0)
+    masters = F * (28 + 28) + (P * 24 if case in ("point", "mixed") else 0)  # poses and rest poses
     if case == "scatter":
         masters += F * 24
     return V * per_vertex + conn + masters
@@ -222,7 +225,7 @@ def run_case(case, V, F, device, repeat, with_numpy):
     # check the result against NumPy (correctness guard for the benchmark itself)
     deltas = numpy_deltas(T0, T)
     row = {"case": case, "vertices": V, "warp_ms": 1e3 * t, "Mvert/s": V / t / 1e6}
-    nb = bytes_moved(case, V, F, P, len(m))
+    nb = bytes_moved(case, V, F, P, len(m), csr=skin._stride == 0)
     row["GB/s"] = nb / t / 1e9
     peak = peak_bandwidth(skin.device)
     if peak:

@@ -116,6 +116,9 @@ class Skin:
         self._dt = wp.zeros(F, dtype=K.vec3, device=dev)
         self._dq_r = wp.zeros(F, dtype=K.quat, device=dev)
         self._dq_d = wp.zeros(F, dtype=K.quat, device=dev)
+        # the same deltas as structure-of-arrays tables, read by the position kernels
+        self._lbs_tab = wp.zeros((12, F), dtype=self.scalar, device=dev)
+        self._dq_tab = wp.zeros((8, F), dtype=self.scalar, device=dev)
         #: private copies of the frame wrenches used by the Gᵀ scatter on CUDA
         self.scatter_copies = 256 if (dev.is_cuda and F) else 1
         self._private = None
@@ -183,7 +186,7 @@ class Skin:
                 self.K.frame_deltas,
                 self.num_frames,
                 inputs=[self._pose, self._T0],
-                outputs=[self._dR, self._dt, self._dq_r, self._dq_d],
+                outputs=[self._dR, self._dt, self._dq_r, self._dq_d, self._lbs_tab, self._dq_tab],
                 device=self.device,
             )
 
@@ -201,15 +204,15 @@ class Skin:
                               self._twist], outputs=[out], device=self.device)
         elif self.mode == 0 and self._conn4 is not None:
             wp.launch(self.K.skin_positions_linear4, self.num_vertices,
-                      inputs=[self._p0, self._conn4, self._weight4, self._dR, self._dt, self._x, self._X], outputs=[out], device=self.device)
+                      inputs=[self._p0, self._conn4, self._weight4, self._lbs_tab, self._x, self._X], outputs=[out], device=self.device)
         elif self.mode == 0:
-            wp.launch(self.K.skin_positions_linear, self.num_vertices, inputs=[*common, self._dR, self._dt, self._x, self._X],
+            wp.launch(self.K.skin_positions_linear, self.num_vertices, inputs=[*common, self._lbs_tab, self._x, self._X],
                       outputs=[out], device=self.device)
         elif self._conn4 is not None:
             wp.launch(self.K.skin_positions_dq4, self.num_vertices,
-                      inputs=[self._p0, self._conn4, self._weight4, self._dq_r, self._dq_d, self._x, self._X], outputs=[out], device=self.device)
+                      inputs=[self._p0, self._conn4, self._weight4, self._dq_tab, self._x, self._X], outputs=[out], device=self.device)
         else:
-            wp.launch(self.K.skin_positions_dq, self.num_vertices, inputs=[*common, self._dq_r, self._dq_d, self._x, self._X],
+            wp.launch(self.K.skin_positions_dq, self.num_vertices, inputs=[*common, self._dq_tab, self._x, self._X],
                       outputs=[out], device=self.device)
         return out
 
