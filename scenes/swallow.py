@@ -1,0 +1,194 @@
+"""The swallow (Stavness et al. 2014): an SPH water bolus inside the deforming ArtiSynth airway skin,
+pushed by the FEM tongue under ArtiSynth's recorded swallow excitations.
+
+* Tongue: :func:`warpskin.dynamics.tongue.build_tongue` (float64, CPU), driven by
+  ``probes/computedExcitations`` through :func:`warpskin.io.swallow_probe.read_swallow_excitations`
+  (columns 0–10 → the 11 bilateral exciters, 16/25 → SL_L/SL_R; exciters the model lacks are listed
+  in the summary as skipped), excitation at the end of each solid step, held after the last knot.
+* Container: the skin's main component with its 4 holes capped and wound outward
+  (:func:`warpskin.lumen.airway_container`), skinned (inverse-square weights, tongue FEM + fixed
+  jaw and maxilla, as the airway scene) and moved every solid step with ``set_target``: the liquid
+  sub-steps inside the step while the wall moves linearly to the skin's new positions.
+* Epiglottis (the skin's separate closed body): ``epiglottis=obstacle`` (default) skins it too and
+  keeps the liquid out of it (one-way); ``drop`` leaves it out.
+* Bolus: ``volume_ml`` of liquid (default 5 mL, the paper's, 5213 particles → dx ≈ 0.99 mm) on a
+  cubic lattice of spacing ``dx`` behind the lips (x > the perioral rim's largest x, 70.3 mm; the
+  capped perioral patch in front is excluded) and in front of ``x_back`` (default 120.8 mm,
+  centreline point 5 where the tract turns down into the pharynx), one spacing from every wall,
+  filled from the front; if less fits, all that fits (the summary says how much).
+* ``two_way``: the liquid's wall forces act back on the skin's masters (through Gᵀ,
+  :class:`warpskin.coupling.SkinFluid`), lagging one solid step.
+
++x is posterior (a swallow moves the bolus to larger x), +z superior, gravity (0, 0, −9.81) m/s².
+SI units throughout. The liquid runs on the scene's device (``--device cuda:0``); the tongue on the CPU.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from warpskin.errors import InputError
+from warpskin.scene import Scene
+
+from .airway import find_airway_data
+
+#: the paper's bolus: 5 mL in 5213 particles → the default spacing (m)
+PAPER_VOLUME = 5.0e-6
+PAPER_PARTICLES = 5213
+DX_DEFAULT = round((PAPER_VOLUME / PAPER_PARTICLES) ** (1.0 / 3.0), 7)
+
+
+class Swallow(Scene):
+    description = "swallow: SPH bolus in the ArtiSynth airway skin, pushed by the FEM tongue (probe excitations; needs the data)"
+    params = {
+        "data": "",              # airway data folder
+        "dx": DX_DEFAULT,        # particle spacing (m)
+        "volume_ml": 5.0,        # bolus volume (mL)
+        "viscosity": 1.0e-3,     # dynamic viscosity (Pa·s); thin water 1e-3, nectar 0.15, honey 1.0
+        "liquid": "",            # a name of warpskin.sph.LIQUIDS (overrides viscosity), or empty
+        "two_way": False,        # liquid forces act on the skin's masters (SkinFluid)
+        "solver": "wcsph",       # wcsph or dfsph
+        "max_speed": 1.0,        # expected largest flow speed (m/s): speed of sound 10× this
+        "x_back": 0.1208,        # posterior limit of the seeding region (m)
+        "epiglottis": "obstacle",  # obstacle or drop
+        "gravity": True,
+        "refactor_every": 10,    # tongue solver: refactor the implicit system every k steps
+    }
+    duration = 1.0   # the probe's length
+    dt = 0.005       # solid step (s); the liquid sub-steps inside it
+    fps = 100.0
+
+    def __init__(self, device="cpu", **params):
+        super().__init__(device, **params)
+        from warpskin.sph import LIQUIDS
+
+        p = self.p
+        if p["liquid"]:
+            if p["liquid"] not in LIQUIDS:
+                raise InputError(f"swallow: liquid must be one of {', '.join(sorted(LIQUIDS))} (got {p['liquid']!r})")
+            self.viscosity = LIQUIDS[p["liquid"]]
+        else:
+            self.viscosity = float(p["viscosity"])
+        if not (math.isfinite(self.viscosity) and self.viscosity >= 0):
+            raise InputError(f"swallow: viscosity must be ≥ 0 Pa·s (got {self.viscosity})")
+        for key in ("dx", "volume_ml", "max_speed", "x_back"):
+            if not (math.isfinite(p[key]) and p[key] > 0):
+                raise InputError(f"swallow: {key} must be a positive number (got {p[key]})")
+        if p["solver"] not in ("wcsph", "dfsph"):
+            raise InputError(f"swallow: solver must be wcsph or dfsph (got {p['solver']!r})")
+        if p["epiglottis"] not in ("obstacle", "drop"):
+            raise InputError(f"swallow: epiglottis must be obstacle or drop (got {p['epiglottis']!r})")
+        if p["refactor_every"] < 1:
+            raise InputError(f"swallow: refactor_every must be ≥ 1 (got {p['refactor_every']})")
+        self.data = find_airway_data(p["data"])
+
+    def setup(self, recorder):
+        from warpskin.coupling import CoupledSolver, ModelSkin, SkinFluid
+        from warpskin.dynamics.tongue import build_tongue
+        from warpskin.io.artisynth import load_rigid_meshes
+        from warpskin.io.swallow_probe import PROBE_FILE, read_swallow_excitations
+        from warpskin.io.trimesh import read_obj
+        from warpskin.lumen import airway_container, seed_bolus
+        from warpskin.skinning.distance_weights import fem_surface
+        from warpskin.sph import DFSPHSolver, FluidParams, MeshBoundary, WCSPHSolver, signed_distances
+
+        p, data, dx = self.p, self.data, float(self.p["dx"])
+        g = (0.0, 0.0, -9.81) if p["gravity"] else (0.0, 0.0, 0.0)
+        # geometry and bolus first: a dx too large for the oral cavity fails before the tongue is built
+        skin_mesh = read_obj(data / "airway" / "badinairwaylips_morphed_n.obj", name="airway")
+        self.lumen = lumen = airway_container(skin_mesh, ring_spacing=max(2.0 * dx, 1.0e-3))
+        box = lumen.container
+        keep_out = p["epiglottis"] == "obstacle" and lumen.epiglottis is not None
+        outside = [lambda x: signed_distances(lumen.epiglottis, x, device=self.device)] if keep_out else []
+        x0 = seed_bolus(lambda x: signed_distances(box, x, device=self.device), outside, box.points.min(0),
+                        box.points.max(0), dx, 1e-6 * float(p["volume_ml"]), x_min=lumen.x_lip, x_max=float(p["x_back"]))
+        tm = build_tongue(data, scalar="float64", gravity=g)
+        self.model, self.tongue = tm.model, tm.tongue
+        self.schedule = read_swallow_excitations(data / PROBE_FILE, self.model.exciter_names)
+        rigid = load_rigid_meshes(data, ["jaw", "maxilla"])
+        identity = np.array([0, 0, 0, 0, 0, 0, 1.0])
+        masters = dict(fems=[self.model.fems[0]], max_influences=4,
+                       static_frames=[(identity, rigid["jaw"].mesh), (identity, rigid["maxilla"].mesh)])
+        skins = [ModelSkin(self.model, lumen.container, name="lumen", **masters)]
+        if keep_out:
+            skins.append(ModelSkin(self.model, lumen.epiglottis, name="epiglottis", **masters))
+        self.skins = {s.name: s for s in skins}
+        self.solver = CoupledSolver(self.model, skins=skins, refactor_every=int(p["refactor_every"]))
+        self.state = self.model.state()
+        self.solver.update_skin_points(self.state)
+        self.control = self.model.control()
+
+        walls = [MeshBoundary(box, spacing=dx, two_way=bool(p["two_way"]), name="lumen")]
+        if keep_out:
+            walls.append(MeshBoundary(lumen.epiglottis, spacing=dx, container=False, name="epiglottis"))
+        params = FluidParams(dx=dx, viscosity=self.viscosity, max_speed=float(p["max_speed"]), gravity=g)
+        cls = DFSPHSolver if p["solver"] == "dfsph" else WCSPHSolver
+        self.fluid = cls(params, x0, boundaries=walls, device=self.device)
+        self.walls = {w.name: w for w in walls}
+        self.coupling = SkinFluid(self.fluid, walls[0], skins[0]) if p["two_way"] else None
+        self.x_start = x0.copy()
+        self.container_start = box.points.copy()
+        self.max_speed = 0.0
+        self.surface = fem_surface(self.tongue.hexes)
+        self.dx = dx
+
+        st = self.state
+        recorder.add_mesh("airway", st.skin_points["lumen"], box.faces, color=(0.9, 0.6, 0.6))
+        if "epiglottis" in self.skins:
+            recorder.add_mesh("epiglottis", st.skin_points["epiglottis"], lumen.epiglottis.faces, color=(0.9, 0.7, 0.6))
+        recorder.add_mesh("tongue", st.node_q, self.surface, color=(0.8, 0.3, 0.3))
+        recorder.add_points("bolus", radius=0.5 * dx, color=(0.3, 0.5, 0.9))
+
+    def step(self, dt: float):
+        self.control.exciter_activation[:] = self.schedule.at(self.time + dt)
+        self.solver.step(self.state, self.state, self.control, dt)
+        if self.coupling is not None:
+            # the wall moves to the new skin and its forces are the skin forces of the next solid step
+            self.coupling.exchange(self.state, self.control, dt)
+        else:
+            for name, wall in self.walls.items():
+                wall.set_target(self.state.skin_points[name])
+            self.fluid.advance(dt)
+        self.max_speed = max(self.max_speed, self.fluid.max_fluid_speed())
+        self.time += dt
+
+    def record(self, recorder, time: float):
+        st, f = self.state, self.fluid
+        recorder.set_mesh_points("airway", st.skin_points["lumen"], time)
+        if "epiglottis" in self.skins:
+            recorder.set_mesh_points("epiglottis", st.skin_points["epiglottis"], time)
+        recorder.set_mesh_points("tongue", st.node_q, time)
+        recorder.set_points("bolus", f.positions(), time, velocity=f.velocities(), pressure=f.pressures())
+
+    def bolus_volume(self) -> float:
+        """Bolus volume (m³) as seeded: particles × dx³."""
+        return self.fluid.n * self.dx**3
+
+    def summary(self) -> dict:
+        f = self.fluid
+        x = f.positions()
+        moved = np.linalg.norm(self.walls["lumen"].points - self.container_start, axis=1).max()
+        vol = self.bolus_volume()
+        out = {
+            "particles": f.n,
+            "bolus volume (mL)": round(vol * 1e6, 4),
+            "requested volume (mL)": float(self.p["volume_ml"]),
+            "leaks": f.count_leaks(),
+            "bolus centroid x start, end (mm)": [round(float(1e3 * self.x_start[:, 0].mean()), 3),
+                                                 round(float(1e3 * x[:, 0].mean()), 3)],
+            "max particle speed (m/s)": round(self.max_speed, 5),
+            "substeps": f.step_count,
+            "max wall displacement (mm)": round(float(1e3 * moved), 4),
+            "skipped exciters": list(self.schedule.skipped),
+            "epiglottis": self.p["epiglottis"],
+            "viscosity (Pa·s)": self.viscosity,
+        }
+        if vol < 1e-6 * float(self.p["volume_ml"]) * (1.0 - 1e-6) - self.dx**3:
+            out["note"] = (f"only {vol * 1e6:.3g} mL fits behind the lips at dx = {self.dx * 1e3:.3g} mm "
+                           f"(requested {self.p['volume_ml']} mL)")
+        return out
+
+
+SCENE = Swallow
