@@ -37,7 +37,7 @@ from .airway import find_airway_data
 #: the paper's bolus: 5 mL in 5213 particles → the default spacing (m)
 PAPER_VOLUME = 5.0e-6
 PAPER_PARTICLES = 5213
-DX_DEFAULT = round((PAPER_VOLUME / PAPER_PARTICLES) ** (1.0 / 3.0), 7)
+DX_DEFAULT = (PAPER_VOLUME / PAPER_PARTICLES) ** (1.0 / 3.0)  # ≈ 0.9865 mm
 
 
 class Swallow(Scene):

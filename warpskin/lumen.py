@@ -140,4 +140,4 @@ def seed_bolus(inside_distance, outside_distances, lo, hi, dx: float, volume: fl
         raise InputError(f"seed_bolus: no particle of spacing dx = {dx * 1e3:.3g} mm fits in the oral cavity "
                          f"(x {x_min * 1e3:.1f}–{x_max * 1e3:.1f} mm, {m * 1e3:.3g} mm from the walls); lower dx")
     X = X[np.argsort(X[:, 0], kind="stable")]
-    return X[: max(1, min(len(X), int(math.floor(volume / dx**3 + 1e-9))))]
+    return X[: max(1, min(len(X), int(math.floor(volume / dx**3 * (1.0 + 1e-9)))))]
