@@ -183,3 +183,19 @@ def test_swallow_bad_input(wp, airway_data, tmp_path):
         run_scene("swallow", duration=0.005, params={"data": d, "viscosity": -1.0})
     with pytest.raises(InputError, match="no particle of spacing dx = 20 mm fits"):
         run_scene("swallow", duration=0.005, params={"data": d, "dx": 0.02})
+
+
+def test_swallow_two_way_puts_liquid_forces_on_the_skin(wp, airway_data):
+    from warpskin.scenes.swallow import SCENE
+    from warpskin.recorder import Recorder
+
+    sc = SCENE(data=str(airway_data), dx=DX, max_speed=0.5, two_way=True, epiglottis="drop")
+    sc.setup(Recorder())
+    assert "epiglottis" not in sc.walls and sc.coupling is not None
+    sc.step(0.0025)
+    f = sc.control.skin_forces["lumen"]
+    assert f.shape == sc.lumen.container.points.shape and np.isfinite(f).all()
+    # the liquid touches the wall only near the bolus: forces there, none at the pharynx floor cut
+    touched = np.linalg.norm(f, axis=1) > 0
+    assert touched.any() and sc.lumen.container.points[touched, 0].min() > sc.lumen.x_lip - 3 * DX
+    assert sc.summary()["leaks"] == 0
