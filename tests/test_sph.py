@@ -398,3 +398,28 @@ def test_hagen_poiseuille_pipe_profile(wp):
     err = max(abs(v[bins == k, 2].mean() - ref[bins == k].mean()) for k in np.unique(bins)) / umax
     print("hagen-poiseuille: max radial-bin error %.3f u_max" % err)
     assert err < 0.05
+
+
+def test_sliver_faces_get_samples_in_proportion_to_their_area():
+    """A fan of long thin triangles (like a capped hole): the k² lattice of the longest edge would put
+    ~52 000 boundary particles on a 625-spacing² disk sector; row sampling keeps the count within a
+    few times area/spacing², every sample on its face, and the sector's outline covered."""
+    from scipy.spatial import cKDTree
+
+    from warpskin.io.trimesh import TriMesh
+    from warpskin.sph import sample_surface
+
+    L, n, s = 0.05, 40, 1.0e-3
+    t = np.linspace(0.0, 0.5, n)
+    P = np.vstack([[0.0, 0.0, 0.0], np.stack([L * np.cos(t), L * np.sin(t), np.zeros(n)], 1)])
+    F = np.array([[0, i, i + 1] for i in range(1, n)])
+    face, bary = sample_surface(TriMesh(P, F, name="fan"), s)
+    area = 0.5 * L * L * 0.5
+    assert area / s**2 <= len(face) <= 4 * area / s**2
+    assert (bary >= -1e-12).all() and np.allclose(bary.sum(1), 1.0)
+    pos = np.einsum("kc,kcd->kd", bary, P[F[face]])
+    # every point of the sector is within one spacing of a sample (no holes in the wall)
+    rng = np.random.default_rng(0)
+    r, a = L * np.sqrt(rng.uniform(0, 1, 2000)), rng.uniform(0, 0.5, 2000)
+    probe = np.stack([r * np.cos(a), r * np.sin(a), np.zeros_like(r)], 1)
+    assert cKDTree(pos).query(probe)[0].max() < s

@@ -69,24 +69,35 @@ def sample_surface(mesh: TriMesh, spacing: float):
     """Boundary particles on the mesh surface at about ``spacing`` (m), bound to the faces.
 
     Each face is divided into k² sub-triangles, k = ⌈longest edge / spacing⌉, and sampled at the
-    barycentric lattice points; points shared by neighbouring faces are kept once. Returns
-    (face (k,) int32, bary (k, 3) float64): the sample is Σ bary[:, c]·points[faces[face, c]]."""
+    barycentric lattice points; points shared by neighbouring faces are kept once. A sliver (a face
+    for which that lattice would hold more than twice the points of the one below) is sampled in
+    rows parallel to its longest edge instead, ⌈height / spacing⌉ + 1 rows each at ``spacing``, so
+    that long thin faces (fan caps, for one) get points in proportion to their area, not to the
+    square of their length. Returns (face (k,) int32, bary (k, 3) float64): the sample is
+    Σ bary[:, c]·points[faces[face, c]]."""
     if not (spacing > 0):
         raise InputError(f"sample_surface: spacing must be positive (got {spacing})")
     p = mesh.points
     f = mesh.faces
     faces_out, bary_out = [], []
-    e = np.stack(
+    edges = np.stack(
         [
             np.linalg.norm(p[f[:, 1]] - p[f[:, 0]], axis=1),
             np.linalg.norm(p[f[:, 2]] - p[f[:, 1]], axis=1),
             np.linalg.norm(p[f[:, 0]] - p[f[:, 2]], axis=1),
         ],
         axis=1,
-    ).max(1)
+    )
+    e = edges.max(1)
     ks = np.maximum(1, np.ceil(e / spacing - 1e-9).astype(int))
-    for k in np.unique(ks):
-        idx = np.nonzero(ks == k)[0]
+    area = 0.5 * np.linalg.norm(np.cross(p[f[:, 1]] - p[f[:, 0]], p[f[:, 2]] - p[f[:, 0]]), axis=1)
+    height = 2.0 * area / np.maximum(e, 1e-300)
+    rows = np.maximum(1, np.ceil(height / spacing - 1e-9).astype(int))
+    lattice_count = (ks + 1) * (ks + 2) // 2
+    row_count = (rows + 1) * (ks + 1)  # an upper bound of the row sampling's points
+    sliver = lattice_count > 2 * row_count
+    for k in np.unique(ks[~sliver]):
+        idx = np.nonzero((ks == k) & ~sliver)[0]
         i, j = np.meshgrid(np.arange(k + 1), np.arange(k + 1), indexing="ij")
         m = (i + j) <= k
         b0 = i[m] / k
@@ -94,6 +105,10 @@ def sample_surface(mesh: TriMesh, spacing: float):
         bary = np.stack([b0, b1, 1.0 - b0 - b1], axis=1)
         faces_out.append(np.repeat(idx, len(bary)))
         bary_out.append(np.tile(bary, (len(idx), 1)))
+    for fi in np.nonzero(sliver)[0]:
+        faces_out_f, bary_f = _sliver_samples(int(fi), edges[fi], int(ks[fi]), int(rows[fi]))
+        faces_out.append(faces_out_f)
+        bary_out.append(bary_f)
     face = np.concatenate(faces_out).astype(np.int32)
     bary = np.concatenate(bary_out)
     pos = np.einsum("kc,kcd->kd", bary, p[f[face]])
@@ -101,6 +116,26 @@ def sample_surface(mesh: TriMesh, spacing: float):
     _, first = np.unique(key, axis=0, return_index=True)
     first.sort()
     return face[first], bary[first]
+
+
+def _sliver_samples(fi: int, edge_lengths, k: int, rows: int):
+    """Row sampling of one long thin face: rows w = j/rows (j = 0 … rows) between its longest edge
+    (w = 0, at the same k + 1 points as the lattice of a neighbour sharing that edge) and the
+    opposite vertex (w = 1), each row at about the spacing along its length (1 − w)·L."""
+    a = int(np.argmax(edge_lengths))  # edge a runs from corner a to corner (a + 1) % 3
+    c0, c1, c2 = a, (a + 1) % 3, (a + 2) % 3
+    out = []
+    for j in range(rows + 1):
+        w = j / rows
+        n = max(0, int(np.ceil(k * (1.0 - w) - 1e-9)))
+        u = np.arange(n + 1) / max(n, 1) if n > 0 else np.zeros(1)
+        b = np.zeros((len(u), 3))
+        b[:, c0] = (1.0 - w) * (1.0 - u)
+        b[:, c1] = (1.0 - w) * u
+        b[:, c2] = w
+        out.append(b)
+    bary = np.concatenate(out)
+    return np.full(len(bary), fi), bary
 
 
 def box_mesh(lo, hi, *, spacing: float | None = None, name: str = "box") -> TriMesh:
