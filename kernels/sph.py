@@ -176,7 +176,7 @@ def boundary_psi(
 ):
     """ψ_b = rho0 / Σ_k W(x_b − x_k) over boundary particles k (kg); Akinci et al. 2012 eq. 4 (the caller
     passes γ·ρ0, see warpskin.sph.params.wall_density_scale)."""
-    b = wp.tid()
+    b = wp.hash_grid_point_id(bgrid, wp.tid())  # threads in grid-cell order
     xi = xb[b]
     w = float(0.0)
     for s in range(shifts.shape[0]):
@@ -240,6 +240,25 @@ def tait_pressure(
     p[i] = pi
 
 
+@wp.func
+def pressure_pair(mass: float, di: float, dj: float, d: wp.vec3, r: float, H: float, kind: int):
+    """Pressure acceleration on i from fluid neighbour j: −m (p_i/ρ_i² + p_j/ρ_j²) ∇W_ij (m/s²)."""
+    return -mass * (di + dj) * kernel_grad(d, r, H, kind)
+
+
+@wp.func
+def pressure_wall(psi_b: float, dib: float, d: wp.vec3, r: float, H: float, kind: int):
+    """Pressure acceleration on i from boundary particle b: −ψ_b κ (p_i/ρ_i²) ∇W_ib (Akinci et al. 2012)."""
+    return -psi_b * dib * kernel_grad(d, r, H, kind)
+
+
+@wp.func
+def viscous_pair(c_mass: float, ri: float, rj: float, eta2: float, d: wp.vec3, r: float, vij: wp.vec3, H: float,
+                 kind: int):
+    """Morris viscous acceleration on i from j, c_mass = m (μ_i + μ_j) (or ψ_b (μ + μ_w), rj = ρ0 for a wall)."""
+    return c_mass * wp.dot(d, kernel_grad(d, r, H, kind)) / (ri * rj * (r * r + eta2)) * vij
+
+
 @wp.kernel
 def pressure_accel(
     fgrid: wp.uint64,
@@ -274,8 +293,7 @@ def pressure_accel(
             d = xs - x[j]
             r = wp.length(d)
             if r < H and j != i:
-                dj = p[j] / (rho[j] * rho[j])
-                acc -= mass * (di + dj) * kernel_grad(d, r, H, kind)
+                acc += pressure_pair(mass, di, p[j] / (rho[j] * rho[j]), d, r, H, kind)
         if nb > 0:
             qb = wp.hash_grid_query(bgrid, xs, H)
             b = int(0)
@@ -283,7 +301,7 @@ def pressure_accel(
                 d = xs - xb[b]
                 r = wp.length(d)
                 if r < H:
-                    acc -= psi[b] * dib * kernel_grad(d, r, H, kind)
+                    acc += pressure_wall(psi[b], dib, d, r, H, kind)
     a[i] = acc
 
 
@@ -326,8 +344,7 @@ def viscosity_accel(
             d = xs - x[j]
             r = wp.length(d)
             if r < H and j != i:
-                c = mass * (mu + mu) * wp.dot(d, kernel_grad(d, r, H, kind)) / (ri * rho[j] * (r * r + eta2))
-                acc += c * (vi - v[j])
+                acc += viscous_pair(mass * (mu + mu), ri, rho[j], eta2, d, r, vi - v[j], H, kind)
         if nb > 0 and mu_wall > 0.0:
             qb = wp.hash_grid_query(bgrid, xs, H)
             b = int(0)
@@ -335,9 +352,66 @@ def viscosity_accel(
                 d = xs - xb[b]
                 r = wp.length(d)
                 if r < H:
-                    c = psi[b] * (mu + mu_wall) * wp.dot(d, kernel_grad(d, r, H, kind)) / (ri * rho0 * (r * r + eta2))
-                    acc += c * (vi - vb[b])
+                    acc += viscous_pair(psi[b] * (mu + mu_wall), ri, rho0, eta2, d, r, vi - vb[b], H, kind)
     a[i] = a[i] + acc
+
+
+@wp.kernel
+def pressure_viscosity_accel(
+    fgrid: wp.uint64,
+    x: wp.array(dtype=wp.vec3),
+    v: wp.array(dtype=wp.vec3),
+    rho: wp.array(dtype=float),
+    p: wp.array(dtype=float),
+    mass: float,
+    mu: float,
+    bgrid: wp.uint64,
+    xb: wp.array(dtype=wp.vec3),
+    vb: wp.array(dtype=wp.vec3),
+    psi: wp.array(dtype=float),
+    nb: int,
+    kappa: float,
+    mu_wall: float,
+    rho0: float,
+    H: float,
+    kind: int,
+    shifts: wp.array(dtype=wp.vec3),
+    a: wp.array(dtype=wp.vec3),
+):
+    """The terms of :func:`pressure_accel` and :func:`viscosity_accel` in one pass over the
+    neighbours (each neighbour list is walked once instead of twice); overwrites a with the same
+    sum, pressure part plus viscous part, bit for bit."""
+    i = wp.hash_grid_point_id(fgrid, wp.tid())  # threads in grid-cell order: coherent neighbour loops
+    xi = x[i]
+    vi = v[i]
+    ri = rho[i]
+    di = p[i] / (ri * ri)
+    dib = kappa * di
+    eta2 = 0.01 * 0.25 * H * H
+    acc_p = wp.vec3(0.0)
+    acc_v = wp.vec3(0.0)
+    for s in range(shifts.shape[0]):
+        xs = xi + shifts[s]
+        q = wp.hash_grid_query(fgrid, xs, H)
+        j = int(0)
+        while wp.hash_grid_query_next(q, j):
+            d = xs - x[j]
+            r = wp.length(d)
+            if r < H and j != i:
+                rj = rho[j]
+                acc_p += pressure_pair(mass, di, p[j] / (rj * rj), d, r, H, kind)
+                acc_v += viscous_pair(mass * (mu + mu), ri, rj, eta2, d, r, vi - v[j], H, kind)
+        if nb > 0:
+            qb = wp.hash_grid_query(bgrid, xs, H)
+            b = int(0)
+            while wp.hash_grid_query_next(qb, b):
+                d = xs - xb[b]
+                r = wp.length(d)
+                if r < H:
+                    acc_p += pressure_wall(psi[b], dib, d, r, H, kind)
+                    if mu_wall > 0.0:
+                        acc_v += viscous_pair(psi[b] * (mu + mu_wall), ri, rho0, eta2, d, r, vi - vb[b], H, kind)
+    a[i] = acc_p + acc_v
 
 
 @wp.kernel

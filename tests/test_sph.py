@@ -423,3 +423,27 @@ def test_sliver_faces_get_samples_in_proportion_to_their_area():
     r, a = L * np.sqrt(rng.uniform(0, 1, 2000)), rng.uniform(0, 0.5, 2000)
     probe = np.stack([r * np.cos(a), r * np.sin(a), np.zeros_like(r)], 1)
     assert cKDTree(pos).query(probe)[0].max() < s
+
+
+@pytest.mark.parametrize("no_slip_wall", [True, False])
+def test_fused_pressure_viscosity_kernel_equals_the_two_terms(wp, no_slip_wall):
+    """The one-pass pressure + viscosity kernel gives bit for bit the sum of the separate kernels
+    (moving liquid, walls, with and without wall viscosity)."""
+    from warpskin.sph import terms as T
+
+    dx = 0.01
+    kw = {} if no_slip_wall else {"wall_viscosity": 0.0}
+    p = FluidParams(dx=dx, viscosity=0.05, max_speed=1.0, gravity=(0, -9.81, 0), **kw)
+    x = seed_box((dx / 2,) * 3, (0.06 - dx / 2, 0.05, 0.04 - dx / 2), dx)
+    s = WCSPHSolver(p, x, boundaries=[MeshBoundary(box_mesh((0, 0, 0), (0.06, 0.08, 0.04), spacing=dx), spacing=dx)])
+    s.advance(0.01)  # some motion
+    s.fgrid.build()
+    T.density(wp, s, p)
+    T.pressure(wp, s, p)
+    T.pressure_acceleration(wp, s, p)
+    T.viscous_acceleration(wp, s, p)
+    separate = s.a.numpy().copy()
+    s.a.zero_()
+    T.pressure_viscous_acceleration(wp, s, p)
+    np.testing.assert_array_equal(s.a.numpy(), separate)
+    assert np.abs(separate).max() > 0

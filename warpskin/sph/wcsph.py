@@ -276,8 +276,7 @@ class WCSPHSolver:
             self.fgrid.build()
             T.density(wp, self, p)
             T.pressure(wp, self, p)
-            T.pressure_acceleration(wp, self, p)
-            T.viscous_acceleration(wp, self, p)
+            T.pressure_viscous_acceleration(wp, self, p)
             if two_way:
                 T.wall_forces(wp, self, p)
                 for b in two_way:
