@@ -18,6 +18,7 @@ by :func:`skinning_kernels`; each scalar type is one Warp module.
 
 
 import functools
+from typing import Any
 
 import warp as wp
 
@@ -136,6 +137,59 @@ def skinning_kernels(scalar=wp.float32):
     def skew(a: vec3) -> mat33:
         return mat33(zero, -a[2], a[1], a[2], zero, -a[0], -a[1], a[0], zero)
 
+    mat34 = wp.types.matrix((3, 4), scalar)
+    vec8 = wp.types.vector(8, scalar)
+
+    # The frame tables have one layout per device (same kernels, overloaded accessors):
+    # CUDA: structure of arrays, (12, F) / (8, F) — a warp gathering its 32 vertices' frames at random
+    #   pays one L1 pass per distinct cache line a load touches, and a row spans F·4 bytes (two lines
+    #   for 64 frames) where an array of mat33 spans F·36 (see docs/benchmarks.md);
+    # CPU: arrays of mat34 [ΔR | Δt] / vec8 (r, d) — one frame's entries side by side (the 2-D
+    #   indexing costs the CPU 1.5x on linear skinning, and its L1 holds the table either way).
+    @wp.func(module=module)
+    def store_lbs(T: wp.array2d(dtype=scalar), k: int, R: mat33, t: vec3):
+        for i in range(3):
+            for j in range(3):
+                T[3 * i + j, k] = R[i, j]
+            T[9 + i, k] = t[i]
+
+    @wp.func(module=module)
+    def store_lbs(T: wp.array(dtype=mat34), k: int, R: mat33, t: vec3):
+        T[k] = mat34(R[0, 0], R[0, 1], R[0, 2], t[0], R[1, 0], R[1, 1], R[1, 2], t[1], R[2, 0], R[2, 1], R[2, 2], t[2])
+
+    @wp.func(module=module)
+    def store_dq(Q: wp.array2d(dtype=scalar), k: int, r: quat, d: quat):
+        for c in range(4):
+            Q[c, k] = r[c]
+            Q[4 + c, k] = d[c]
+
+    @wp.func(module=module)
+    def store_dq(Q: wp.array(dtype=vec8), k: int, r: quat, d: quat):
+        Q[k] = vec8(r[0], r[1], r[2], r[3], d[0], d[1], d[2], d[3])
+
+    @wp.func(module=module)
+    def lbs_apply(T: wp.array2d(dtype=scalar), m: int, p: vec3):
+        # ΔT_m p from column m of the (12, F) table [ΔR row-major | Δt]
+        return vec3(T[0, m] * p[0] + T[1, m] * p[1] + T[2, m] * p[2] + T[9, m],
+                    T[3, m] * p[0] + T[4, m] * p[1] + T[5, m] * p[2] + T[10, m],
+                    T[6, m] * p[0] + T[7, m] * p[1] + T[8, m] * p[2] + T[11, m])
+
+    @wp.func(module=module)
+    def lbs_apply(T: wp.array(dtype=mat34), m: int, p: vec3):
+        M = T[m]
+        return vec3(M[0, 0] * p[0] + M[0, 1] * p[1] + M[0, 2] * p[2] + M[0, 3],
+                    M[1, 0] * p[0] + M[1, 1] * p[1] + M[1, 2] * p[2] + M[1, 3],
+                    M[2, 0] * p[0] + M[2, 1] * p[1] + M[2, 2] * p[2] + M[2, 3])
+
+    @wp.func(module=module)
+    def dq_entry(Q: wp.array2d(dtype=scalar), m: int):
+        return quat(Q[0, m], Q[1, m], Q[2, m], Q[3, m]), quat(Q[4, m], Q[5, m], Q[6, m], Q[7, m])
+
+    @wp.func(module=module)
+    def dq_entry(Q: wp.array(dtype=vec8), m: int):
+        e = Q[m]
+        return quat(e[0], e[1], e[2], e[3]), quat(e[4], e[5], e[6], e[7])
+
     @wp.kernel(module=module)
     def frame_deltas(
         pose: wp.array(dtype=transform),
@@ -144,17 +198,12 @@ def skinning_kernels(scalar=wp.float32):
         dt: wp.array(dtype=vec3),
         dq_r: wp.array(dtype=quat),
         dq_d: wp.array(dtype=quat),
-        lbs_tab: wp.array2d(dtype=scalar),
-        dq_tab: wp.array2d(dtype=scalar),
+        lbs_tab: Any,
+        dq_tab: Any,
     ):
         """ΔT_k = T_k T0_k⁻¹ of each frame as a rotation matrix, a translation and a dual quaternion,
-        and the same as the column k of two structure-of-arrays tables read by the position kernels:
-        ``lbs_tab`` (12, F) = the rows of [ΔR | Δt], ``dq_tab`` (8, F) = (r, d) of the dual quaternion.
-
-        Why tables: a warp's 32 vertices gather their frames at random, and each load instruction
-        costs one L1 pass per distinct cache line it touches. One row of a table spans F·4 bytes
-        (two lines for 64 frames) where an array of mat33 spans F·36; on an H100 this took 10⁶-vertex
-        skinning from 32 to ~2x µs (see docs/benchmarks.md)."""
+        and the same in the two tables the position kernels read (``lbs_tab`` [ΔR | Δt], ``dq_tab``
+        (r, d); layout per device, see above)."""
         k = wp.tid()
         q = wp.transform_get_rotation(pose[k])
         q0 = wp.transform_get_rotation(rest_pose[k])
@@ -166,14 +215,8 @@ def skinning_kernels(scalar=wp.float32):
         dq_r[k] = r
         d = half * pure(t) * r
         dq_d[k] = d
-        R = wp.quat_to_matrix(r)
-        for i in range(3):
-            for j in range(3):
-                lbs_tab[3 * i + j, k] = R[i, j]
-            lbs_tab[9 + i, k] = t[i]
-        for c in range(4):
-            dq_tab[c, k] = r[c]
-            dq_tab[4 + c, k] = d[c]
+        store_lbs(lbs_tab, k, wp.quat_to_matrix(r), t)
+        store_dq(dq_tab, k, r, d)
 
     @wp.func(module=module)
     def conn_range(v: int, stride: int, start: wp.array(dtype=wp.int32)):
@@ -190,19 +233,15 @@ def skinning_kernels(scalar=wp.float32):
         m: wp.int32,
         w: scalar,
         p: vec3,
-        T: wp.array2d(dtype=scalar),
+        T: Any,
         x_pts: wp.array(dtype=vec3),
         X_pts: wp.array(dtype=vec3),
     ):
-        # one connection's displacement with linear blending: w (ΔT p0 − p0) or w (x_j − X_j);
-        # ΔT is column m of the (12, F) table [ΔR row-major | Δt]
+        # one connection's displacement with linear blending: w (ΔT p0 − p0) or w (x_j − X_j)
         if m < 0:
             j = -1 - m
             return w * (x_pts[j] - X_pts[j])
-        q = vec3(T[0, m] * p[0] + T[1, m] * p[1] + T[2, m] * p[2] + T[9, m],
-                 T[3, m] * p[0] + T[4, m] * p[1] + T[5, m] * p[2] + T[10, m],
-                 T[6, m] * p[0] + T[7, m] * p[1] + T[8, m] * p[2] + T[11, m])
-        return w * (q - p)
+        return w * (lbs_apply(T, m, p) - p)
 
     @wp.func(module=module)
     def dq_term(
@@ -214,7 +253,7 @@ def skinning_kernels(scalar=wp.float32):
         W: scalar,
         pivot: quat,
         have_pivot: int,
-        Q: wp.array2d(dtype=scalar),
+        Q: Any,
         x_pts: wp.array(dtype=vec3),
         X_pts: wp.array(dtype=vec3),
     ):
@@ -223,14 +262,14 @@ def skinning_kernels(scalar=wp.float32):
         if m < 0:
             j = -1 - m
             return acc + w * (x_pts[j] - X_pts[j]), r, d, W, pivot, have_pivot
-        q = quat(Q[0, m], Q[1, m], Q[2, m], Q[3, m])
+        q, e = dq_entry(Q, m)
         piv = pivot
         if have_pivot == 0:
             piv = q
         s = w
         if qdot(q, piv) < zero:
             s = -w
-        return acc, r + s * q, d + s * quat(Q[4, m], Q[5, m], Q[6, m], Q[7, m]), W + w, piv, 1
+        return acc, r + s * q, d + s * e, W + w, piv, 1
 
     @wp.func(module=module)
     def dq_finish(p: vec3, acc: vec3, r: quat, d: quat, W: scalar):
@@ -245,7 +284,7 @@ def skinning_kernels(scalar=wp.float32):
         start: wp.array(dtype=wp.int32),
         conn: wp.array(dtype=wp.int32),
         weight: wp.array(dtype=scalar),
-        lbs_tab: wp.array2d(dtype=scalar),
+        lbs_tab: Any,
         x_pts: wp.array(dtype=vec3),
         X_pts: wp.array(dtype=vec3),
         out: wp.array(dtype=vec3),
@@ -270,7 +309,7 @@ def skinning_kernels(scalar=wp.float32):
         p0: wp.array(dtype=vec3),
         conn4: wp.array(dtype=wp.vec4i),
         weight4: wp.array(dtype=vec4),
-        lbs_tab: wp.array2d(dtype=scalar),
+        lbs_tab: Any,
         x_pts: wp.array(dtype=vec3),
         X_pts: wp.array(dtype=vec3),
         out: wp.array(dtype=vec3),
@@ -293,7 +332,7 @@ def skinning_kernels(scalar=wp.float32):
         start: wp.array(dtype=wp.int32),
         conn: wp.array(dtype=wp.int32),
         weight: wp.array(dtype=scalar),
-        dq_tab: wp.array2d(dtype=scalar),
+        dq_tab: Any,
         x_pts: wp.array(dtype=vec3),
         X_pts: wp.array(dtype=vec3),
         out: wp.array(dtype=vec3),
@@ -318,7 +357,7 @@ def skinning_kernels(scalar=wp.float32):
         p0: wp.array(dtype=vec3),
         conn4: wp.array(dtype=wp.vec4i),
         weight4: wp.array(dtype=vec4),
-        dq_tab: wp.array2d(dtype=scalar),
+        dq_tab: Any,
         x_pts: wp.array(dtype=vec3),
         X_pts: wp.array(dtype=vec3),
         out: wp.array(dtype=vec3),
@@ -626,8 +665,19 @@ def skinning_kernels(scalar=wp.float32):
             acc = acc + partial[c * F + k]
         out[k] = out[k] + acc
 
+    # the two table layouts (CUDA: structure of arrays; CPU: arrays of structs), declared explicitly
+    soa = {"lbs_tab": wp.array2d(dtype=scalar), "dq_tab": wp.array2d(dtype=scalar)}
+    aos = {"lbs_tab": wp.array(dtype=mat34), "dq_tab": wp.array(dtype=vec8)}
+    for layout in (soa, aos):
+        wp.overload(frame_deltas, {**_frame_delta_types(vec3, quat, mat33, transform), **layout})
+        for kern, arg in ((skin_positions_linear, "lbs_tab"), (skin_positions_linear4, "lbs_tab"),
+                          (skin_positions_dq, "dq_tab"), (skin_positions_dq4, "dq_tab")):
+            wp.overload(kern, {arg: layout[arg]})
+
     class K:
         pass
+
+    K.mat34, K.vec8 = mat34, vec8
 
     K.scalar = scalar
     K.vec3, K.vec6, K.quat, K.mat33, K.transform = vec3, vec6, quat, mat33, transform
@@ -643,3 +693,8 @@ def skinning_kernels(scalar=wp.float32):
     K.skin_scatter = skin_scatter
     K.sum_copies = sum_copies
     return K
+
+
+def _frame_delta_types(vec3, quat, mat33, transform):
+    return {"pose": wp.array(dtype=transform), "rest_pose": wp.array(dtype=transform), "dR": wp.array(dtype=mat33),
+            "dt": wp.array(dtype=vec3), "dq_r": wp.array(dtype=quat), "dq_d": wp.array(dtype=quat)}

@@ -133,13 +133,17 @@ def conn_lists(weights):
     return [[(int(weights.master[c]), float(weights.weight[c])) for c in range(weights.start[v], weights.start[v + 1])] for v in range(weights.num_vertices)]
 
 
-@pytest.mark.parametrize("blending", ["linear", "dual-quaternion", "dib"])
+# the CPU's ("aos") and CUDA's ("soa") frame-table layouts both run here; dib reads neither
+@pytest.mark.parametrize("blending,table", [("linear", "aos"), ("linear", "soa"), ("dual-quaternion", "aos"),
+                                            ("dual-quaternion", "soa"), ("dib", None)])
 @pytest.mark.parametrize("precision,tol", [("float64", 1e-12), ("float32", 2e-5)])
 @pytest.mark.parametrize("kinds", [(3, 0), (0, 2), (2, 2)])
-def test_forward_map_matches_reference(wp, blending, precision, tol, kinds):
+def test_forward_map_matches_reference(wp, blending, precision, tol, kinds, table):
     rng = np.random.default_rng(zlib.crc32(f"{blending}{kinds}".encode()))  # deterministic across runs
     p0, weights, T0, T, X, x = random_case(rng, n_frame=kinds[0], n_point=kinds[1])
-    skin = Skin(p0, weights, frame_rest_poses=T0, point_rest_positions=X, blending=blending, precision=precision)
+    skin = Skin(p0, weights, frame_rest_poses=T0, point_rest_positions=X, blending=blending, precision=precision,
+                frame_table=table)
+    assert skin.frame_table == (table or "aos")
     got = skin.positions(T, x)
     if blending == "dib":
         want, _ = ref_dib(p0, conn_lists(weights), T0, T, X, x)
@@ -365,3 +369,10 @@ def test_negligible_frame_weight_does_not_break_dual_quaternions(wp, blending):
     x = skin.positions(T, X + 0.01)
     assert np.allclose(x, p0 + 0.01, atol=1e-6)
     assert np.isfinite(skin.jacobian(T, X + 0.01).toarray()).all()
+
+
+def test_unknown_frame_table_layout_is_refused(wp):
+    rng = np.random.default_rng(3)
+    p0, weights, T0, T, X, x = random_case(rng)
+    with pytest.raises(InputError, match="frame_table"):
+        Skin(p0, weights, frame_rest_poses=T0, point_rest_positions=X, frame_table="columns")

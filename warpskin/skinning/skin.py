@@ -43,6 +43,9 @@ class Skin:
             quaternion blend, a fixed 3 iterations; its G comes from Warp's reverse mode, exactly).
         device: Warp device (``"cpu"``, ``"cuda:0"``).
         precision: ``"float32"`` (default) or ``"float64"`` (reference and finite-difference checks).
+        frame_table: layout of the per-frame deltas the position kernels gather from: ``"soa"``
+            (structure of arrays, the CUDA default: 1.3–1.5x faster there), ``"aos"`` (one struct per
+            frame, the CPU default: 1.5x faster there), or None for the device's default.
     """
 
     def __init__(
@@ -56,6 +59,7 @@ class Skin:
         blending: str = "linear",
         device=None,
         precision: str = "float32",
+        frame_table: str | None = None,
     ):
         wp = init_warp()
         from ..kernels.skinning import skinning_kernels
@@ -117,8 +121,16 @@ class Skin:
         self._dq_r = wp.zeros(F, dtype=K.quat, device=dev)
         self._dq_d = wp.zeros(F, dtype=K.quat, device=dev)
         # the same deltas as structure-of-arrays tables, read by the position kernels
-        self._lbs_tab = wp.zeros((12, F), dtype=self.scalar, device=dev)
-        self._dq_tab = wp.zeros((8, F), dtype=self.scalar, device=dev)
+        # (structure of arrays on CUDA, arrays of structs on the CPU: see kernels/skinning.py)
+        if frame_table not in (None, "soa", "aos"):
+            raise InputError(f"frame_table must be None (by device), 'soa' or 'aos', not {frame_table!r}")
+        self.frame_table = frame_table or ("soa" if dev.is_cuda else "aos")
+        if self.frame_table == "soa":
+            self._lbs_tab = wp.zeros((12, F), dtype=self.scalar, device=dev)
+            self._dq_tab = wp.zeros((8, F), dtype=self.scalar, device=dev)
+        else:
+            self._lbs_tab = wp.zeros(F, dtype=K.mat34, device=dev)
+            self._dq_tab = wp.zeros(F, dtype=K.vec8, device=dev)
         #: private copies of the frame wrenches used by the Gᵀ scatter on CUDA
         self.scatter_copies = 256 if (dev.is_cuda and F) else 1
         self._private = None
