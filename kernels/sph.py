@@ -260,52 +260,6 @@ def viscous_pair(c_mass: float, ri: float, rj: float, eta2: float, d: wp.vec3, r
 
 
 @wp.kernel
-def pressure_accel(
-    fgrid: wp.uint64,
-    x: wp.array(dtype=wp.vec3),
-    rho: wp.array(dtype=float),
-    p: wp.array(dtype=float),
-    mass: float,
-    bgrid: wp.uint64,
-    xb: wp.array(dtype=wp.vec3),
-    psi: wp.array(dtype=float),
-    nb: int,
-    kappa: float,
-    H: float,
-    kind: int,
-    shifts: wp.array(dtype=wp.vec3),
-    a: wp.array(dtype=wp.vec3),
-):
-    """a_i = −Σ_j m (p_i/ρ_i² + p_j/ρ_j²) ∇W_ij − κ Σ_b ψ_b (p_i/ρ_i²) ∇W_ib (m/s²); overwrites a.
-
-    The boundary term is Akinci et al. 2012's (the wall takes the fluid particle's own pressure);
-    κ ≈ 1 makes a uniform pressure exert no net force on a particle beside a flat wall."""
-    i = wp.hash_grid_point_id(fgrid, wp.tid())  # threads in grid-cell order: coherent neighbour loops
-    xi = x[i]
-    di = p[i] / (rho[i] * rho[i])
-    dib = kappa * di
-    acc = wp.vec3(0.0)
-    for s in range(shifts.shape[0]):
-        xs = xi + shifts[s]
-        q = wp.hash_grid_query(fgrid, xs, H)
-        j = int(0)
-        while wp.hash_grid_query_next(q, j):
-            d = xs - x[j]
-            r = wp.length(d)
-            if r < H and j != i:
-                acc += pressure_pair(mass, di, p[j] / (rho[j] * rho[j]), d, r, H, kind)
-        if nb > 0:
-            qb = wp.hash_grid_query(bgrid, xs, H)
-            b = int(0)
-            while wp.hash_grid_query_next(qb, b):
-                d = xs - xb[b]
-                r = wp.length(d)
-                if r < H:
-                    acc += pressure_wall(psi[b], dib, d, r, H, kind)
-    a[i] = acc
-
-
-@wp.kernel
 def viscosity_accel(
     fgrid: wp.uint64,
     x: wp.array(dtype=wp.vec3),
@@ -378,9 +332,11 @@ def pressure_viscosity_accel(
     shifts: wp.array(dtype=wp.vec3),
     a: wp.array(dtype=wp.vec3),
 ):
-    """The terms of :func:`pressure_accel` and :func:`viscosity_accel` in one pass over the
-    neighbours (each neighbour list is walked once instead of twice); overwrites a with the same
-    sum, pressure part plus viscous part, bit for bit."""
+    """Pressure and viscous accelerations in one pass over the neighbours; overwrites a (m/s²):
+
+    a_i = −Σ_j m (p_i/ρ_i² + p_j/ρ_j²) ∇W_ij − κ Σ_b ψ_b (p_i/ρ_i²) ∇W_ib + (the Morris terms of
+    :func:`viscosity_accel`, bit for bit). The boundary pressure term is Akinci et al. 2012's (the
+    wall takes the fluid particle's own pressure). μ = 0 and μ_wall = 0 skip the viscous terms."""
     i = wp.hash_grid_point_id(fgrid, wp.tid())  # threads in grid-cell order: coherent neighbour loops
     xi = x[i]
     vi = v[i]
@@ -400,7 +356,8 @@ def pressure_viscosity_accel(
             if r < H and j != i:
                 rj = rho[j]
                 acc_p += pressure_pair(mass, di, p[j] / (rj * rj), d, r, H, kind)
-                acc_v += viscous_pair(mass * (mu + mu), ri, rj, eta2, d, r, vi - v[j], H, kind)
+                if mu > 0.0:
+                    acc_v += viscous_pair(mass * (mu + mu), ri, rj, eta2, d, r, vi - v[j], H, kind)
         if nb > 0:
             qb = wp.hash_grid_query(bgrid, xs, H)
             b = int(0)
@@ -807,7 +764,7 @@ def wall_forces(
     fb: wp.array(dtype=wp.vec3),
 ):
     """Force (N) of the fluid on boundary particle b: minus the sum of the boundary pressure and
-    viscous forces that b exerts on its fluid neighbours (the same pair terms as pressure_accel and
+    viscous forces that b exerts on its fluid neighbours (the same pair terms as pressure_viscosity_accel and
     viscosity_accel), so that fluid + wall momentum is conserved."""
     b = wp.tid()
     xbb = xb[b]

@@ -427,8 +427,8 @@ def test_sliver_faces_get_samples_in_proportion_to_their_area():
 
 @pytest.mark.parametrize("no_slip_wall", [True, False])
 def test_fused_pressure_viscosity_kernel_equals_the_two_terms(wp, no_slip_wall):
-    """The one-pass pressure + viscosity kernel gives bit for bit the sum of the separate kernels
-    (moving liquid, walls, with and without wall viscosity)."""
+    """The one-pass pressure + viscosity kernel gives bit for bit its inviscid result plus the
+    separate viscosity kernel's (moving liquid, walls, with and without wall viscosity)."""
     from warpskin.sph import terms as T
 
     dx = 0.01
@@ -440,9 +440,11 @@ def test_fused_pressure_viscosity_kernel_equals_the_two_terms(wp, no_slip_wall):
     s.fgrid.build()
     T.density(wp, s, p)
     T.pressure(wp, s, p)
-    T.pressure_acceleration(wp, s, p)
+    T.pressure_viscous_acceleration(wp, s, FluidParams(dx=dx, viscosity=0.0, wall_viscosity=0.0, max_speed=1.0))
+    inviscid = s.a.numpy().copy()
     T.viscous_acceleration(wp, s, p)
     separate = s.a.numpy().copy()
+    assert np.abs(separate - inviscid).max() > 0  # the viscous part is there
     s.a.zero_()
     T.pressure_viscous_acceleration(wp, s, p)
     np.testing.assert_array_equal(s.a.numpy(), separate)

@@ -52,19 +52,8 @@ def pressure(wp, s, p):
               outputs=[s.p], device=s.device)
 
 
-def pressure_acceleration(wp, s, p):
-    _launch(wp, K.pressure_accel, s.n,
-              inputs=[s.fgrid.grid.id, s.x, s.rho, s.p, s.mass, s.bgrid.grid.id, s.xb, s.psi, s.nb, p.wall_kappa, p.H,
-                      p.kind, s.shifts],
-              outputs=[s.a], device=s.device)
-
-
 def pressure_viscous_acceleration(wp, s, p):
-    """Pressure and viscous accelerations into s.a in one pass over the neighbours (the same result
-    as :func:`pressure_acceleration` followed by :func:`viscous_acceleration`)."""
-    if p.viscosity <= 0.0 and p.mu_wall <= 0.0:
-        pressure_acceleration(wp, s, p)
-        return
+    """Pressure and viscous accelerations into s.a (overwritten) in one pass over the neighbours."""
     _launch(wp, K.pressure_viscosity_accel, s.n,
             inputs=[s.fgrid.grid.id, s.x, s.v, s.rho, s.p, s.mass, p.viscosity, s.bgrid.grid.id, s.xb, s.vb, s.psi,
                     s.nb, p.wall_kappa, p.mu_wall, p.rho0, p.H, p.kind, s.shifts],
