@@ -7,7 +7,7 @@ Cases (each beside a SciPy/NumPy reference in the same process):
   and answers the same query (query_ball_point, return_length). The counts are compared.
 - ``step``: one WCSPH sub-step (grid build, density, Tait pressure, pressure and viscous
   accelerations, integration, mesh guard) of n particles in a closed box with Akinci walls; on CUDA
-  a CUDA graph of ``--substeps`` sub-steps is replayed. Reference: a vectorised NumPy step of the
+  ``--substeps`` sub-steps replay as the solver's CUDA graphs (chunks of 1, 2, 4 … 64). Reference: a vectorised NumPy step of the
   fluid–fluid terms (cKDTree pairs, np.add.at scatters).
 - ``bolus``: the 5 mL, 5213-particle water bolus of the paper in a closed sphere (Δx ≈ 0.99 mm,
   c0 = 10 m/s): wall time per simulated second (the goal on an H100: < 10 s); ``bolus_dfsph`` the
