@@ -172,12 +172,34 @@ def boundary_psi(
     H: float,
     kind: int,
     shifts: wp.array(dtype=wp.vec3),
+    fgrid: wp.uint64,
+    x: wp.array(dtype=wp.vec3),
+    reach: float,
+    only_near_fluid: int,
     psi: wp.array(dtype=float),
 ):
     """ψ_b = rho0 / Σ_k W(x_b − x_k) over boundary particles k (kg); Akinci et al. 2012 eq. 4 (the caller
-    passes γ·ρ0, see warpskin.sph.params.wall_density_scale)."""
+    passes γ·ρ0, see warpskin.sph.params.wall_density_scale).
+
+    only_near_fluid = 1 updates only the boundary particles with a fluid particle (x, binned in
+    fgrid) within ``reach`` (m): the others' ψ is read by nothing — every use (density, the wall
+    pressure and viscous terms, the wall forces) sums over pairs nearer than H — and stays as it was
+    until liquid comes near. With fgrid binned one sub-step ago, reach = 2H covers a fluid
+    particle's move since (< cfl·h)."""
     b = wp.hash_grid_point_id(bgrid, wp.tid())  # threads in grid-cell order
     xi = xb[b]
+    if only_near_fluid != 0:
+        near = int(0)
+        for s in range(shifts.shape[0]):
+            xs = xi + shifts[s]
+            qf = wp.hash_grid_query(fgrid, xs, reach)
+            j = int(0)
+            while wp.hash_grid_query_next(qf, j):
+                if wp.length(xs - x[j]) < reach:
+                    near = 1
+                    break
+        if near == 0:
+            return
     w = float(0.0)
     for s in range(shifts.shape[0]):
         xs = xi + shifts[s]

@@ -449,3 +449,46 @@ def test_fused_pressure_viscosity_kernel_equals_the_two_terms(wp, no_slip_wall):
     T.pressure_viscous_acceleration(wp, s, p)
     np.testing.assert_array_equal(s.a.numpy(), separate)
     assert np.abs(separate).max() > 0
+
+
+def test_moving_wall_volumes_only_where_the_liquid_reaches(wp, monkeypatch):
+    """While a wall moves, only the boundary particles within 2H of the liquid get new volumes ψ
+    (the others are read by no term): those are exactly the ones cKDTree finds, and a squeezed box
+    steps bit-identically to recomputing every volume every sub-step."""
+    from scipy.spatial import cKDTree
+
+    from warpskin.sph import terms as T
+
+    dx = 0.005
+    lo, hi = np.array([0.0, 0.0, 0.0]), np.array([0.05, 0.04, 0.03])
+    box = box_mesh(lo, hi, spacing=dx, name="mouth")
+    x0 = seed_box(lo + 0.5 * dx, np.array([hi[0], 0.45 * hi[1], hi[2]]) - 0.5 * dx, dx)
+    p = FluidParams(dx=dx, viscosity=0.05, max_speed=0.5, gravity=(0, -9.81, 0))
+
+    s = WCSPHSolver(p, x0, boundaries=[MeshBoundary(box, spacing=dx)])
+    s.fgrid.build()
+    s.psi.zero_()
+    s._boundary_volumes(only_near_fluid=True)
+    xb = s.xb.numpy()[: s.nb]
+    near = cKDTree(s.positions()).query(xb, distance_upper_bound=2 * p.H)[0] < 2 * p.H
+    updated = s.psi.numpy()[: s.nb] > 0
+    assert near.any() and (~near).any()
+    np.testing.assert_array_equal(updated, near)
+
+    def run(full):
+        if full:
+            original = T.boundary_volumes
+            monkeypatch.setattr(T, "boundary_volumes", lambda wp_, s_, p_, only_near_fluid=False: original(wp_, s_, p_))
+        wall = MeshBoundary(box, spacing=dx)
+        sol = WCSPHSolver(p, x0, boundaries=[wall])
+        for f in range(4):
+            target = box.points.copy()
+            target[:, 1] *= 1.0 - 0.1 * (f + 1)
+            wall.set_target(target)
+            sol.advance(0.01)
+        monkeypatch.undo()
+        return sol.positions(), sol.psi.numpy()
+
+    (xa, pa), (xf, pf) = run(False), run(True)
+    np.testing.assert_array_equal(xa, xf)
+    np.testing.assert_array_equal(pa, pf)  # all volumes fresh after each outer step

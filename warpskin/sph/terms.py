@@ -36,9 +36,13 @@ def next_substep(wp, s):
     _launch(wp, K.next_substep, 1, inputs=[s.substep_index], device=s.device)
 
 
-def boundary_volumes(wp, s, p):
-    """ψ_b = γ ρ0 V_b of all boundary particles (needs s.bgrid built)."""
-    _launch(wp, K.boundary_psi, s.nb, inputs=[s.bgrid.grid.id, s.xb, p.rho0 * p.wall_scale, p.H, p.kind, s.shifts], outputs=[s.psi], device=s.device)
+def boundary_volumes(wp, s, p, only_near_fluid: bool = False):
+    """ψ_b = γ ρ0 V_b of the boundary particles (needs s.bgrid built): all of them, or only those
+    within 2H of the fluid (needs s.fgrid built on the fluid of at most one sub-step ago)."""
+    _launch(wp, K.boundary_psi, s.nb,
+            inputs=[s.bgrid.grid.id, s.xb, p.rho0 * p.wall_scale, p.H, p.kind, s.shifts, s.fgrid.grid.id, s.x,
+                    2.0 * p.H, int(only_near_fluid)],
+            outputs=[s.psi], device=s.device)
 
 
 def density(wp, s, p):

@@ -149,11 +149,11 @@ class WCSPHSolver:
                     f"WCSPHSolver: {int(wrong.sum())} particles are seeded {where} boundary {b.name!r}; first is "
                     f"particle {i} at {x0[i].tolist()} m (signed distance {d[i]:.3g} m)")
 
-    def _boundary_volumes(self):
+    def _boundary_volumes(self, only_near_fluid: bool = False):
         if self.nb == 0:
             return
         self.bgrid.build()
-        T.boundary_volumes(self.wp, self, self.params)
+        T.boundary_volumes(self.wp, self, self.params, only_near_fluid)
 
     # ----- speeds and time-step limits ------------------------------------------------------------
     def max_fluid_speed(self) -> float:
@@ -296,7 +296,8 @@ class WCSPHSolver:
                 if mv:
                     T.interpolate_mesh(wp, b, self.substep_index, self._substep_count, self._inv_duration)
                     T.update_boundary_particles(wp, b, self.xb, self.vb)
-            self._boundary_volumes()
+            # within the outer step only the volumes the liquid can reach; all at its end (_finish)
+            self._boundary_volumes(only_near_fluid=True)
         for b in self.boundaries:
             if b.guard:
                 m = b.guard_margin if b.guard_margin is not None else 0.25 * p.dx
@@ -317,6 +318,8 @@ class WCSPHSolver:
                 # unless a new target is set)
                 T.update_boundary_particles(wp, b, self.xb, self.vb)
             b.guard_hits = int(b.d_hits.numpy()[0])
+        if any(moving):
+            self._boundary_volumes()  # every wall particle's volume at the walls' new rest
         self.time += duration
         self.step_count += n
         self.last_substeps = n
