@@ -165,6 +165,27 @@ def boundary_from_mesh(
 
 
 @wp.kernel
+def mark_walls_near_fluid(
+    bgrid: wp.uint64,
+    xb: wp.array(dtype=wp.vec3),
+    x: wp.array(dtype=wp.vec3),
+    reach: float,
+    shifts: wp.array(dtype=wp.vec3),
+    near_fluid: wp.array(dtype=wp.int32),
+):
+    """near_fluid[b] = 1 for every boundary particle b within ``reach`` (m) of fluid particle i (one
+    thread per fluid particle: the liquid is usually far smaller than its walls)."""
+    i = wp.tid()
+    for s in range(shifts.shape[0]):
+        xs = x[i] + shifts[s]
+        q = wp.hash_grid_query(bgrid, xs, reach)
+        b = int(0)
+        while wp.hash_grid_query_next(q, b):
+            if wp.length(xs - xb[b]) < reach:
+                near_fluid[b] = 1
+
+
+@wp.kernel
 def boundary_psi(
     bgrid: wp.uint64,
     xb: wp.array(dtype=wp.vec3),
@@ -172,34 +193,22 @@ def boundary_psi(
     H: float,
     kind: int,
     shifts: wp.array(dtype=wp.vec3),
-    fgrid: wp.uint64,
-    x: wp.array(dtype=wp.vec3),
-    reach: float,
+    near_fluid: wp.array(dtype=wp.int32),
     only_near_fluid: int,
     psi: wp.array(dtype=float),
 ):
     """ψ_b = rho0 / Σ_k W(x_b − x_k) over boundary particles k (kg); Akinci et al. 2012 eq. 4 (the caller
     passes γ·ρ0, see warpskin.sph.params.wall_density_scale).
 
-    only_near_fluid = 1 updates only the boundary particles with a fluid particle (x, binned in
-    fgrid) within ``reach`` (m): the others' ψ is read by nothing — every use (density, the wall
+    only_near_fluid = 1 updates only the boundary particles flagged in ``near_fluid`` (by
+    :func:`mark_walls_near_fluid`): the others' ψ is read by nothing — every use (density, the wall
     pressure and viscous terms, the wall forces) sums over pairs nearer than H — and stays as it was
-    until liquid comes near. With fgrid binned one sub-step ago, reach = 2H covers a fluid
-    particle's move since (< cfl·h)."""
+    until liquid comes near."""
     b = wp.hash_grid_point_id(bgrid, wp.tid())  # threads in grid-cell order
-    xi = xb[b]
     if only_near_fluid != 0:
-        near = int(0)
-        for s in range(shifts.shape[0]):
-            xs = xi + shifts[s]
-            qf = wp.hash_grid_query(fgrid, xs, reach)
-            j = int(0)
-            while wp.hash_grid_query_next(qf, j):
-                if wp.length(xs - x[j]) < reach:
-                    near = 1
-                    break
-        if near == 0:
+        if near_fluid[b] == 0:
             return
+    xi = xb[b]
     w = float(0.0)
     for s in range(shifts.shape[0]):
         xs = xi + shifts[s]

@@ -452,7 +452,7 @@ def test_fused_pressure_viscosity_kernel_equals_the_two_terms(wp, no_slip_wall):
 
 
 def test_moving_wall_volumes_only_where_the_liquid_reaches(wp, monkeypatch):
-    """While a wall moves, only the boundary particles within 2H of the liquid get new volumes ψ
+    """While a wall moves, only the boundary particles within H of the liquid get new volumes ψ
     (the others are read by no term): those are exactly the ones cKDTree finds, and a squeezed box
     steps bit-identically to recomputing every volume every sub-step."""
     from scipy.spatial import cKDTree
@@ -470,7 +470,7 @@ def test_moving_wall_volumes_only_where_the_liquid_reaches(wp, monkeypatch):
     s.psi.zero_()
     s._boundary_volumes(only_near_fluid=True)
     xb = s.xb.numpy()[: s.nb]
-    near = cKDTree(s.positions()).query(xb, distance_upper_bound=2 * p.H)[0] < 2 * p.H
+    near = cKDTree(s.positions()).query(xb, distance_upper_bound=p.H)[0] < p.H
     updated = s.psi.numpy()[: s.nb] > 0
     assert near.any() and (~near).any()
     np.testing.assert_array_equal(updated, near)

@@ -38,10 +38,14 @@ def next_substep(wp, s):
 
 def boundary_volumes(wp, s, p, only_near_fluid: bool = False):
     """ψ_b = γ ρ0 V_b of the boundary particles (needs s.bgrid built): all of them, or only those
-    within 2H of the fluid (needs s.fgrid built on the fluid of at most one sub-step ago)."""
+    within H of the liquid's current positions (``only_near_fluid``)."""
+    if only_near_fluid:
+        s.near_fluid.zero_()
+        _launch(wp, K.mark_walls_near_fluid, s.n, inputs=[s.bgrid.grid.id, s.xb, s.x, p.H, s.shifts],
+                outputs=[s.near_fluid], device=s.device)
     _launch(wp, K.boundary_psi, s.nb,
-            inputs=[s.bgrid.grid.id, s.xb, p.rho0 * p.wall_scale, p.H, p.kind, s.shifts, s.fgrid.grid.id, s.x,
-                    2.0 * p.H, int(only_near_fluid)],
+            inputs=[s.bgrid.grid.id, s.xb, p.rho0 * p.wall_scale, p.H, p.kind, s.shifts, s.near_fluid,
+                    int(only_near_fluid)],
             outputs=[s.psi], device=s.device)
 
 

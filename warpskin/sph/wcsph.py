@@ -105,6 +105,8 @@ class WCSPHSolver:
         self.vb = wp.zeros(max(1, self.nb), dtype=wp.vec3, device=dev)
         self.psi = wp.zeros(max(1, self.nb), dtype=float, device=dev)
         self.fb = wp.zeros(max(1, self.nb), dtype=wp.vec3, device=dev)
+        #: 1 for the boundary particles within H of the liquid (volumes of the others are not updated mid-step)
+        self.near_fluid = wp.zeros(max(1, self.nb), dtype=wp.int32, device=dev)
         self.fgrid = NeighborGrid(self.x, params.H, period=period, device=dev)
         self.bgrid = NeighborGrid(self.xb, params.H, period=period, device=dev)
         for b in self.boundaries:
@@ -296,13 +298,15 @@ class WCSPHSolver:
                 if mv:
                     T.interpolate_mesh(wp, b, self.substep_index, self._substep_count, self._inv_duration)
                     T.update_boundary_particles(wp, b, self.xb, self.vb)
-            # within the outer step only the volumes the liquid can reach; all at its end (_finish)
-            self._boundary_volumes(only_near_fluid=True)
         for b in self.boundaries:
             if b.guard:
                 m = b.guard_margin if b.guard_margin is not None else 0.25 * p.dx
                 # a particle moves < cfl·h per sub-step: only those within m + h of a wall can need the guard
                 T.guard(wp, self, b, m, m + p.h)
+        if any(moving):
+            # after the guard, at the positions the next sub-step starts from: the volumes of the wall
+            # particles within H of the liquid (all others are read by no term; all at the end, _finish)
+            self._boundary_volumes(only_near_fluid=True)
         T.next_substep(wp, self)
 
     def _finish(self, duration, n, moving):
