@@ -669,7 +669,7 @@ def skinning_kernels(scalar=wp.float32):
     soa = {"lbs_tab": wp.array2d(dtype=scalar), "dq_tab": wp.array2d(dtype=scalar)}
     aos = {"lbs_tab": wp.array(dtype=mat34), "dq_tab": wp.array(dtype=vec8)}
     for layout in (soa, aos):
-        wp.overload(frame_deltas, {**_frame_delta_types(vec3, quat, mat33, transform), **layout})
+        wp.overload(frame_deltas, layout)
         for kern, arg in ((skin_positions_linear, "lbs_tab"), (skin_positions_linear4, "lbs_tab"),
                           (skin_positions_dq, "dq_tab"), (skin_positions_dq4, "dq_tab")):
             wp.overload(kern, {arg: layout[arg]})
@@ -693,8 +693,3 @@ def skinning_kernels(scalar=wp.float32):
     K.skin_scatter = skin_scatter
     K.sum_copies = sum_copies
     return K
-
-
-def _frame_delta_types(vec3, quat, mat33, transform):
-    return {"pose": wp.array(dtype=transform), "rest_pose": wp.array(dtype=transform), "dR": wp.array(dtype=mat33),
-            "dt": wp.array(dtype=vec3), "dq_r": wp.array(dtype=quat), "dq_d": wp.array(dtype=quat)}

@@ -516,7 +516,7 @@ def mesh_guard(
     Only particles within ``max_dist`` (m) of the wall are looked at; the side comes from the
     angle-weighted pseudo-normal at the closest point (exact for a closed, consistently oriented
     mesh, edges and corners included, and local: it costs one closest-point query, where the
-    winding number visits the whole mesh — 30× the time of the rest of a sub-step for the bolus).
+    winding number visits the whole mesh — 1.6 of the 2.7 ms of a bolus sub-step on an H100).
     The leak counter keeps the winding number. hits[0] counts the corrected particles."""
     i = wp.tid()
     xi = x[i]

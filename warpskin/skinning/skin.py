@@ -44,7 +44,8 @@ class Skin:
         device: Warp device (``"cpu"``, ``"cuda:0"``).
         precision: ``"float32"`` (default) or ``"float64"`` (reference and finite-difference checks).
         frame_table: layout of the per-frame deltas the position kernels gather from: ``"soa"``
-            (structure of arrays, the CUDA default: 1.3–1.5x faster there), ``"aos"`` (one struct per
+            (structure of arrays, the CUDA default, chosen from the layout experiment in docs/benchmarks.md
+            but not yet timed itself), ``"aos"`` (one struct per
             frame, the CPU default: 1.5x faster there), or None for the device's default.
     """
 
