@@ -304,3 +304,115 @@ def test_open_mesh_cannot_receive_contacts(wp):
     open_floor = TriMesh(np.array([[-1.0, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]]), np.array([[0, 1, 2], [0, 2, 3]]), name="sheet")
     with pytest.raises(MeshError, match="sheet.*closed"):
         CoupledSolver(model, contact_pairs=[(body_collidable(model, cube, box_mesh), body_collidable(model, 0, open_floor, name="sheet"))])
+
+
+# ----- world-fixed collidables ---------------------------------------------------------------------
+
+def _sheet(half=0.1, z=0.0):
+    """An open square sheet at height z (2 triangles, normal +z), the world's floor."""
+    from warpskin.io.trimesh import TriMesh
+
+    p = np.array([[-half, -half, z], [half, -half, z], [half, half, z], [-half, half, z]])
+    return TriMesh(p, np.array([[0, 1, 2], [0, 2, 3]]), name="sheet")
+
+
+def _fem_block(gap=0.0003, rayleigh=(5.0, 0.01)):
+    b = ModelBuilder(gravity=(0.0, 0.0, -9.81))
+    X, E = box_hex_mesh((2, 2, 2), (0.04, 0.04, 0.04), origin=(-0.02, -0.02, gap))
+    fem = b.add_fem(X, E, NeoHookeanMaterial(mu=2e4, kappa=2e5), density=1000.0, rayleigh=rayleigh, name="block")
+    return b.finalize("cpu", scalar="float64"), fem
+
+
+def test_world_collidable_points_are_vertices_then_face_samples(wp):
+    from warpskin.coupling import world_collidable
+
+    sheet = _sheet()
+    c = world_collidable(sheet)
+    assert c.kind == "world" and np.array_equal(c.local_points, sheet.points)
+    s = world_collidable(sheet, spacing=0.01)
+    pts = s.local_points
+    assert np.array_equal(pts[:4], sheet.points) and np.array_equal(s.faces, sheet.faces)
+    assert len(np.unique(np.round(pts / 1e-9), axis=0)) == len(pts)  # no point twice
+    assert np.abs(pts[:, 2]).max() == 0 and np.abs(pts[:, :2]).max() <= 0.1 + 1e-12  # on the sheet
+    # every point of the sheet lies within the sub-triangle size of a sample (lattice step ≤ spacing)
+    from scipy.spatial import cKDTree
+
+    q = np.random.default_rng(1).uniform(-0.1, 0.1, (2000, 2))
+    d, _ = cKDTree(pts[:, :2]).query(q)
+    assert d.max() <= 0.01 * 1.01
+    with pytest.raises(InputError, match="spacing must be a positive"):
+        world_collidable(sheet, spacing=0.0)
+    with pytest.raises(InputError, match="expected a TriMesh"):
+        world_collidable(sheet.points)
+
+
+def test_fem_block_rests_on_a_sampled_world_sheet_and_falls_past_its_bare_corners(wp):
+    """An FEM block on an open sheet fixed in the world (its points against the block's closed
+    surface, as the maxilla against the tongue). Sampled at 5 mm, the sheet carries the block: the
+    contact force is its weight. Its 4 bare corners lie outside the 4 cm block, so it falls freely:
+    z drops by g t²/2 (the analytic free fall), which is why a coarse moving mesh needs the samples."""
+    from warpskin.coupling import fem_collidable, world_collidable
+
+    dt, steps = 0.005, 80
+    model, fem = _fem_block()
+    solver = CoupledSolver(model, contact_pairs=[(world_collidable(_sheet(), spacing=0.005), fem_collidable(model, fem))],
+                           margin=1e-3)
+    st, ctl = model.state(), model.control()
+    for _ in range(steps):
+        solver.step(st, st, ctl, dt)
+    c = solver.last_contacts
+    weight = model.node_mass.sum() * 9.81
+    assert len(c["gap"]) >= 25 and c["gap"].min() > -1e-3  # the 9×9 samples under the block, and no deeper than the margin
+    # the force on the sheet (A) is the block's weight, downwards; none sideways
+    assert c["force"].sum(0)[2] == pytest.approx(-weight, rel=0.01)
+    assert np.abs(c["force"].sum(0)[:2]).max() < 1e-6 * weight
+    assert st.node_q[:, 2].min() > -1e-3 and np.abs(st.node_qd).max() < 5e-3
+    # without samples (undamped): no contact, and every node follows backward-Euler free fall,
+    # v_k = −g k h, z_k = z0 − g h² k(k+1)/2 (→ g t²/2 as h → 0): 51.5 mm after 0.1 s
+    model, fem = _fem_block(rayleigh=(0.0, 0.0))
+    solver = CoupledSolver(model, contact_pairs=[(world_collidable(_sheet()), fem_collidable(model, fem))], margin=1e-3)
+    st = model.state()
+    z0 = st.node_q[:, 2].copy()
+    k = 20
+    for _ in range(k):
+        solver.step(st, st, model.control(), dt)
+        assert len(solver.last_contacts["gap"]) == 0
+    np.testing.assert_allclose(z0 - st.node_q[:, 2], 9.81 * dt * dt * k * (k + 1) / 2, rtol=1e-9)
+    assert st.node_q[:, 2].max() < 0  # the whole block is below the sheet
+
+
+def test_rigid_box_rests_on_a_closed_world_table(wp):
+    """A world collidable receiving contacts (the second of a pair): it must be closed, and it
+    carries the box's weight."""
+    from warpskin import MeshError
+    from warpskin.coupling import world_collidable
+
+    model, floor, cube, box_mesh = floor_and_box(divisions=2)
+    table = grid_box((0.3, 0.3, 0.05), (0.0, 0.0, -0.05), divisions=2)
+    solver = CoupledSolver(model, contact_pairs=[(body_collidable(model, cube, box_mesh), world_collidable(table, "table"))],
+                           margin=1e-3)
+    st, ctl = model.state(), model.control()
+    for _ in range(40):
+        solver.step(st, st, ctl, 0.01)
+    c = solver.last_contacts
+    weight = model.bodies[cube].mass * 9.81
+    assert len(c["gap"]) == 9 and c["gap"].min() > -1e-3
+    assert c["force"].sum(0)[2] == pytest.approx(weight, rel=1e-3)
+    with pytest.raises(MeshError, match="sheet.*closed"):
+        CoupledSolver(model, contact_pairs=[(body_collidable(model, cube, box_mesh), world_collidable(_sheet()))])
+
+
+def test_bad_contact_pairs_are_refused(wp):
+    from warpskin.coupling import Collidable, world_collidable
+
+    model, floor, cube, box_mesh = floor_and_box()
+    table = grid_box((0.3, 0.3, 0.05), (0.0, 0.0, -0.05), divisions=2)
+    with pytest.raises(InputError, match="both fixed in the world"):
+        CoupledSolver(model, contact_pairs=[(world_collidable(_sheet()), world_collidable(table, "table"))])
+    odd = Collidable("odd", "plane", box_mesh.faces)
+    with pytest.raises(InputError, match="unknown kind 'plane'"):
+        CoupledSolver(model, contact_pairs=[(odd, body_collidable(model, cube, box_mesh))])
+    with pytest.raises(InputError, match="world collidable 'bare' needs finite points"):
+        CoupledSolver(model, contact_pairs=[(Collidable("bare", "world", box_mesh.faces), body_collidable(model, cube, box_mesh))])
+    with pytest.raises(InputError, match="expected two Collidable"):
+        CoupledSolver(model, contact_pairs=[(body_collidable(model, cube, box_mesh),)])

@@ -77,6 +77,7 @@ _LAZY = {
     "synthesize": ".acoustics",
     "tract_formants": ".acoustics",
     "transfer_function": ".acoustics",
+    "world_collidable": ".coupling",
     "write_areas": ".acoustics",
     "write_wav": ".acoustics",
 }

@@ -5,7 +5,8 @@
 * :class:`CoupledSolver` is the implicit solver with, in the same step,
   - forces on skin vertices and skin markers mapped to the masters by Gᵀ (ArtiSynth's ``addForce``),
     evaluated at the start of the step, plus optional generalised forces;
-  - contacts between collidable meshes (skins, rigid-body meshes, FEM surfaces) as unilateral
+  - contacts between collidable meshes (skins, rigid-body meshes, FEM surfaces, meshes fixed in the
+    world) as unilateral
     constraints ``N u ≥ b`` with, for a skin vertex, the exact row ``nᵀ G_v`` (ArtiSynth approximates
     the frame part). They are solved with the implicit step as a complementarity problem on the
     Schur complement ``D = N A⁻¹ Nᵀ`` (projected Gauss–Seidel; D may be singular when contacts
@@ -159,18 +160,23 @@ class SkinSpring:
     optimal_length: float | None = None
 
 
+#: the kinds of :class:`Collidable`
+COLLIDABLE_KINDS = ("skin", "body", "fem", "world")
+
+
 @dataclass
 class Collidable:
     """A mesh that takes part in contact: ``kind`` "skin" (a :class:`ModelSkin`), "body" (a rigid
-    body with a mesh in body coordinates) or "fem" (the surface of an FEM). Collidables that receive
-    contacts (the second of a pair) must be closed."""
+    body with a mesh in body coordinates), "fem" (the surface of an FEM) or "world" (points fixed in
+    the world, not part of the model: ``local_points`` are world positions, velocity zero).
+    Collidables that receive contacts (the second of a pair) must be closed."""
 
     name: str
     kind: str
     faces: np.ndarray
     skin: ModelSkin | None = None
     body: int = -1
-    local_points: np.ndarray | None = None
+    local_points: np.ndarray | None = None  # body: body coordinates; world: world coordinates
     nodes: np.ndarray | None = None  # FEM: surface vertex -> model node
 
 
@@ -193,6 +199,36 @@ def fem_collidable(model, fem, name=None) -> Collidable:
     tri = fem_surface(_fem_elements(model, fem))
     nodes, inv = np.unique(tri, return_inverse=True)
     return Collidable(name or fem.name, "fem", inv.reshape(-1, 3).astype(np.int32), nodes=nodes)
+
+
+def world_collidable(mesh: TriMesh, name=None, *, spacing: float | None = None) -> Collidable:
+    """A mesh fixed in the world (metres), not a model body: a bone that never moves (the maxilla of
+    the swallow). Its contact rows carry only the other side's velocity.
+
+    Its points are the mesh vertices followed, when ``spacing`` (m) is given, by samples of its faces
+    (:func:`warpskin.sph.seeding.sample_surface`: a lattice of k² sub-triangles per face, k = ⌈longest
+    edge / spacing⌉) that are not vertices, so that no two neighbouring points are more than about
+    ``spacing`` apart. As the first collidable of a pair these points are tested against the second
+    (moving, closed) mesh: sample finer than that mesh's edges, or its vertices can pass between them.
+    As the second the mesh must be closed, like every receiving mesh (its faces index the vertices).
+    """
+    if not isinstance(mesh, TriMesh):
+        raise InputError(f"world_collidable: expected a TriMesh, got {type(mesh).__name__}")
+    if not np.isfinite(mesh.points).all():
+        raise InputError(f"world_collidable: mesh {mesh.name!r} has non-finite points")
+    pts = mesh.points.copy()
+    if spacing is not None:
+        if not (np.isfinite(spacing) and spacing > 0):
+            raise InputError(f"world_collidable: spacing must be a positive length in m (got {spacing})")
+        from scipy.spatial import cKDTree
+
+        from .sph.seeding import sample_surface
+
+        face, bary = sample_surface(mesh, float(spacing))
+        samples = np.einsum("kc,kcd->kd", bary, mesh.points[mesh.faces[face]])
+        d, _ = cKDTree(mesh.points).query(samples)
+        pts = np.concatenate([pts, samples[d > 1e-6 * spacing]])
+    return Collidable(name or mesh.name, "world", mesh.faces.astype(np.int32), local_points=pts)
 
 
 class CoupledSolver(ImplicitEulerSolver):
@@ -223,6 +259,19 @@ class CoupledSolver(ImplicitEulerSolver):
         self.contact_pairs = list(contact_pairs)
         s0 = model.state()
         self._geometry_cache = {}
+        for ip, pair in enumerate(self.contact_pairs):
+            if len(pair) != 2 or not all(isinstance(c, Collidable) for c in pair):
+                raise InputError(f"contact pair {ip}: expected two Collidable objects (A, B)")
+            for c in pair:
+                if c.kind not in COLLIDABLE_KINDS:
+                    raise InputError(f"contact pair {ip}: collidable {c.name!r} has unknown kind {c.kind!r} "
+                                     f"(known: {', '.join(COLLIDABLE_KINDS)})")
+                if c.kind == "world" and (c.local_points is None or not np.isfinite(c.local_points).all()):
+                    raise InputError(f"contact pair {ip}: world collidable {c.name!r} needs finite points "
+                                     "(make it with world_collidable)")
+            if pair[0].kind == "world" and pair[1].kind == "world":
+                raise InputError(f"contact pair {ip}: {pair[0].name!r} and {pair[1].name!r} are both fixed in the "
+                                 "world, so neither can move")
         for a, b in self.contact_pairs:
             # the inside test (winding number) of the receiving mesh needs it watertight
             TriMesh(self._coll_points(b, s0.node_q, s0.body_q), b.faces, name=b.name).require_closed(
@@ -261,6 +310,8 @@ class CoupledSolver(ImplicitEulerSolver):
             return self._skin_points(c.skin, x, body_q)
         if c.kind == "body":
             return body_q[c.body, :3] + c.local_points @ quat_to_matrix(body_q[c.body, 3:]).T
+        if c.kind == "world":
+            return c.local_points
         return x[c.nodes]
 
     def _coll_jacobian(self, c: Collidable, verts, pts, x, body_q):
@@ -274,6 +325,8 @@ class CoupledSolver(ImplicitEulerSolver):
             rows = np.arange(3 * k)
             cols = (3 * nd[:, None] + np.arange(3)).ravel()
             return sp.csr_matrix((np.ones(3 * k), (rows, cols)), shape=(3 * k, self.ndof))
+        if c.kind == "world":
+            return sp.csr_matrix((3 * k, self.ndof))
         return self._body_point_jacobian(c.body, pts - body_q[c.body, :3])
 
     def _body_point_jacobian(self, b, r):
