@@ -34,3 +34,22 @@ def test_tongue_builds_settles_and_ggp_moves_it_forward(wp, airway_data):
     dx = (s_act.node_q[free] - s.node_q[free]).mean(axis=0)
     assert dx[0] < -1e-3  # forward (anterior is −x) by more than a millimetre on average
     assert np.abs(s_act.node_q[tm.fixed_nodes] - m.node_rest[tm.fixed_nodes]).max() == 0.0
+
+
+def test_tongue_contact_surface_is_closed(wp, airway_data):
+    """Two boundary quads of the tongue share three nodes (287, 288, 293): split along a–c they give
+    the same triangle twice, wound opposite (a fin whose edge 288–293 has four triangles). The contact
+    surface splits those two quads along b–d instead and is a closed mesh enclosing the same volume."""
+    from warpskin.io.trimesh import TriMesh, nonmanifold_edges
+    from warpskin.skinning.distance_weights import fem_boundary_faces, fem_closed_surface, fem_surface
+
+    tm = build_tongue(airway_data)
+    H, X = tm.tongue.hexes, tm.model.node_rest.astype(np.float64)
+    plain, closed = fem_surface(H), fem_closed_surface(H)
+    assert len(fem_boundary_faces(H)) == 368 and len(plain) == len(closed) == 736  # README 4.2: 368 quads
+    assert nonmanifold_edges(plain).tolist() == [[288, 293]]
+    assert TriMesh(X, closed).is_closed()
+    changed = np.flatnonzero((plain != closed).any(1))
+    assert len(changed) == 4 and set(np.unique(plain[changed])) == {287, 288, 293, 297, 412}
+    v0, v1 = TriMesh(X, plain).volume(), TriMesh(X, closed).volume()
+    assert v1 > 0 and abs(v1 - v0) < 1e-4 * v0  # README: 102 298 mm³ (6-tet decomposition)

@@ -92,6 +92,17 @@ def test_element_and_displacement_connections_follow_the_fem(wp):
     assert len(fem_surface(E)) == 12
 
 
+def test_closed_fem_surface_equals_the_plain_split_on_a_regular_block(wp):
+    from warpskin.dynamics.meshing import box_hex_mesh
+    from warpskin.io.trimesh import TriMesh
+    from warpskin.skinning.distance_weights import fem_closed_surface
+
+    X, E = box_hex_mesh((3, 2, 2), (0.3, 0.2, 0.2))
+    assert np.array_equal(fem_closed_surface(E), fem_surface(E))
+    m = TriMesh(X, fem_closed_surface(E))
+    assert m.is_closed() and m.volume() == pytest.approx(0.3 * 0.2 * 0.2, rel=1e-12)  # outward
+
+
 def test_degenerate_inputs_raise(wp):
     X, E = unit_hex()
     flat = X.copy()

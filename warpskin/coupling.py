@@ -29,7 +29,7 @@ from .dynamics.solver import ImplicitEulerSolver
 from .errors import InputError, SimulationError
 from .io.trimesh import TriMesh
 from .skinning import FemMaster, Skin, SkinMarkers, compute_skin_weights
-from .skinning.distance_weights import fem_surface
+from .skinning.distance_weights import fem_closed_surface
 
 
 def _fem_elements(model, fem):
@@ -195,8 +195,9 @@ def body_collidable(model, body: int, mesh: TriMesh, name=None) -> Collidable:
 
 
 def fem_collidable(model, fem, name=None) -> Collidable:
-    """The boundary surface of an FEM of ``model``."""
-    tri = fem_surface(_fem_elements(model, fem))
+    """The boundary surface of an FEM of ``model`` (triangulated by
+    :func:`~warpskin.skinning.distance_weights.fem_closed_surface`, so that it can receive contacts)."""
+    tri = fem_closed_surface(_fem_elements(model, fem))
     nodes, inv = np.unique(tri, return_inverse=True)
     return Collidable(name or fem.name, "fem", inv.reshape(-1, 3).astype(np.int32), nodes=nodes)
 

@@ -44,18 +44,43 @@ class FemMaster:
     name: str = "fem"
 
 
-def fem_surface(elements) -> np.ndarray:
-    """Boundary triangles (k, 3) of a tet or VTK-hex mesh (faces used by one element only)."""
+def fem_boundary_faces(elements) -> np.ndarray:
+    """Boundary faces of a tet or VTK-hex mesh (faces used by one element only), wound outward:
+    triangles (k, 3) for tets, quads (k, 4) for hexes."""
     E = np.asarray(elements, np.int64)
     kind = element_kind(E)
     local = _TET_FACES if kind == "tet" else _HEX_FACES
     faces = E[:, local].reshape(-1, local.shape[1])
     key = np.sort(faces, axis=1)
     _, inv, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
-    bf = faces[counts[inv.reshape(-1)] == 1]
+    return faces[counts[inv.reshape(-1)] == 1]
+
+
+def fem_surface(elements) -> np.ndarray:
+    """Boundary triangles (k, 3) of a tet or VTK-hex mesh (faces used by one element only); a hex
+    face (a, b, c, d) is split along a–c, the k quads' first triangles first."""
+    bf = fem_boundary_faces(elements)
     if bf.shape[1] == 3:
         return bf.astype(np.int32)
     return np.concatenate([bf[:, [0, 1, 2]], bf[:, [0, 2, 3]]]).astype(np.int32)
+
+
+def fem_closed_surface(elements) -> np.ndarray:
+    """Boundary triangles (k, 3) of a tet or VTK-hex mesh split so that no triangle is repeated: as
+    :func:`fem_surface`, but a boundary quad whose a–c split gives a triangle that another quad's
+    split also gives (two boundary quads sharing three nodes, which the ArtiSynth tongue has once)
+    is split along b–d. The two coincident triangles, wound opposite, would otherwise form a fin
+    of zero thickness whose edges belong to four triangles, so a watertight boundary would not be a
+    closed triangle mesh. One triangle per quad half, in quad order (first halves, then seconds)."""
+    bf = fem_boundary_faces(elements)
+    if bf.shape[1] == 3:
+        return bf.astype(np.int32)
+    first, second = bf[:, [0, 1, 2]], bf[:, [0, 2, 3]]
+    tri = np.concatenate([first, second])
+    _, inv, counts = np.unique(np.sort(tri, axis=1), axis=0, return_inverse=True, return_counts=True)
+    dup = (counts[inv.reshape(-1)] > 1).reshape(2, -1).any(0)
+    first[dup], second[dup] = bf[dup][:, [0, 1, 3]], bf[dup][:, [1, 2, 3]]
+    return np.concatenate([first, second]).astype(np.int32)
 
 
 def distance_weights(D: np.ndarray, method: str = "inverse-square", sigma: float | None = None, max_influences: int | None = None):
