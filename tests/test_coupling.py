@@ -416,3 +416,24 @@ def test_bad_contact_pairs_are_refused(wp):
         CoupledSolver(model, contact_pairs=[(Collidable("bare", "world", box_mesh.faces), body_collidable(model, cube, box_mesh))])
     with pytest.raises(InputError, match="expected two Collidable"):
         CoupledSolver(model, contact_pairs=[(body_collidable(model, cube, box_mesh),)])
+
+
+def test_contact_responses_from_touched_dofs_equal_the_row_solves():
+    """Y = A⁻¹ Nᵀ for an affine solve y = A⁻¹ r + y0, by the touched-dof solves (more rows than
+    touched dofs) and by row solves (fewer), against a dense solve."""
+    import scipy.sparse as sp
+
+    from warpskin.coupling import _contact_responses
+
+    rng = np.random.default_rng(3)
+    n = 30
+    M = rng.normal(size=(n, n))
+    A = M @ M.T + n * np.eye(n)
+    y0 = rng.normal(size=n)
+    base = lambda r: np.linalg.solve(A, r) + y0  # noqa: E731
+    many = sp.random(40, n, density=0.02, random_state=4, format="csr")  # 40 rows on a few dofs
+    few = sp.random(3, n, density=0.5, random_state=5, format="csr")     # 3 rows on many dofs
+    for N in (many, few):
+        want = np.linalg.solve(A, N.toarray().T)
+        np.testing.assert_allclose(_contact_responses(base, N, n), want, rtol=1e-10, atol=1e-12)
+    assert len(np.unique(many.indices)) < 40 and len(np.unique(few.indices)) > 3  # both branches ran

@@ -551,8 +551,7 @@ class CoupledSolver(ImplicitEulerSolver):
         if self.friction > 0:
             b = np.concatenate([b, np.zeros(2 * k)])
             normal_of = np.concatenate([normal_of, np.arange(k), np.arange(k)]).astype(np.int32)
-        y0 = base(np.zeros(self.nred))
-        Y = np.stack([base(np.asarray(Nred[i].todense()).ravel()) - y0 for i in range(Nred.shape[0])], axis=1)
+        Y = _contact_responses(base, Nred, self.nred)
         D = np.asarray(Nred @ Y)
 
         def solve(rr):
@@ -611,6 +610,27 @@ def _axial_tension(s_, pa, pb, activation):
         wp.launch(kr.hill_muscle_tension, 1, inputs=[xa, xb, f64(s_.max_force), f64(s_.optimal_length), f64(s_.damping),
                                                      f64(activation), law], outputs=[T, dT, c], device="cpu")
     return float(T.numpy()[0]), float(dT.numpy()[0])
+
+
+def _contact_responses(base, Nred, nred):
+    """Y = A⁻¹ Nredᵀ (nred, rows): the velocity response to a unit impulse on each contact row, from
+    the affine solve ``base`` (y = A⁻¹ r + y0). A row touches only the reduced dofs of the few nodes
+    or bodies of its contact, so when the contacts touch fewer dofs than there are rows (many
+    contacts on a few faces), Y = Z N_Sᵀ with Z = A⁻¹ E_S the solves for the touched dofs S only."""
+    y0 = base(np.zeros(nred))
+    Nc = Nred.tocsc()
+    touched = np.flatnonzero(np.diff(Nc.indptr))
+    rows = Nred.shape[0]
+    if len(touched) < rows:
+        Z = np.empty((nred, len(touched)))
+        e = np.zeros(nred)
+        for j, c in enumerate(touched):
+            e[c] = 1.0
+            Z[:, j] = base(e) - y0
+            e[c] = 0.0
+        return np.asarray((Nc[:, touched] @ Z.T).T)
+    dense = Nred.toarray()
+    return np.stack([base(dense[i]) - y0 for i in range(rows)], axis=1)
 
 
 def _pgs(D, w0, iterations, tol, warm=None, normal_of=None, mu=0.0):
