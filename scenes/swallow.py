@@ -18,6 +18,17 @@ pushed by the FEM tongue under ArtiSynth's recorded swallow excitations.
   filled from the front; if less fits, all that fits (the summary says how much).
 * ``two_way``: the liquid's wall forces act back on the skin's masters (through Gᵀ,
   :class:`warpskin.coupling.SkinFluid`), lagging one solid step.
+* ``contact`` (default on): tongue–maxilla (palate) contact, as ArtiSynth's model had. The maxilla
+  is fixed in the world (:func:`warpskin.coupling.world_collidable`) and its mesh is open, so it
+  cannot receive contacts; instead its surface points — the mesh vertices plus face samples, so that
+  no sub-triangle edge exceeds ``contact_spacing`` (2 mm: the tongue's surface edges near the
+  palate are 2.5–20 mm, so no tongue vertex fits between the points) — are unilateral contacts
+  against the closed tongue FEM surface (:func:`warpskin.coupling.fem_collidable`), detected within
+  ``contact_margin`` and solved with the implicit step. The margin must exceed how far the tongue
+  approaches the palate in one step: the tip swings sideways up to 7 mm per 5 ms step, and at 1 mm
+  points beyond the margin went 1.4 mm deep in one step. Contacts change the system every step, so
+  with contact the tongue solver refactorises every step (``refactor_every`` = 1; an explicit value
+  > 1 is refused).
 
 +x is posterior (a swallow moves the bolus to larger x), +z superior, gravity (0, 0, −9.81) m/s².
 SI units throughout. The liquid runs on the scene's device (``--device cuda:0``); the tongue on the CPU.
@@ -54,7 +65,10 @@ class Swallow(Scene):
         "x_back": 0.1208,        # posterior limit of the seeding region (m)
         "epiglottis": "obstacle",  # obstacle or drop
         "gravity": True,
-        "refactor_every": 10,    # tongue solver: refactor the implicit system every k steps
+        "refactor_every": 10,    # tongue solver without contact: refactor the implicit system every k steps
+        "contact": True,         # tongue–maxilla (palate) contact; the tongue solver then refactors every step
+        "contact_margin": 4.0e-3,   # contact detection distance (m): the tongue tip moves up to 7 mm per step
+        "contact_spacing": 2.0e-3,  # largest spacing of the maxilla's contact points (m)
     }
     duration = 1.0   # the probe's length
     dt = 0.005       # solid step (s); the liquid sub-steps inside it
@@ -82,10 +96,18 @@ class Swallow(Scene):
             raise InputError(f"swallow: epiglottis must be obstacle or drop (got {p['epiglottis']!r})")
         if p["refactor_every"] < 1:
             raise InputError(f"swallow: refactor_every must be ≥ 1 (got {p['refactor_every']})")
+        if p["contact"] and "refactor_every" in params and p["refactor_every"] != 1:
+            raise InputError(f"swallow: contact changes the tongue's system every step, so it needs refactor_every=1 "
+                             f"(got {p['refactor_every']}; set contact=off to reuse the factorisation)")
+        for key in ("contact_margin", "contact_spacing"):
+            if not (math.isfinite(p[key]) and p[key] > 0):
+                raise InputError(f"swallow: {key} must be a positive length in m (got {p[key]})")
+        #: the tongue solver's refactorisation interval (1 with contact)
+        self.refactor_every = 1 if p["contact"] else int(p["refactor_every"])
         self.data = find_airway_data(p["data"])
 
     def setup(self, recorder):
-        from warpskin.coupling import CoupledSolver, ModelSkin, SkinFluid
+        from warpskin.coupling import CoupledSolver, ModelSkin, SkinFluid, fem_collidable, world_collidable
         from warpskin.dynamics.tongue import build_tongue
         from warpskin.io.artisynth import load_rigid_meshes
         from warpskin.io.swallow_probe import PROBE_FILE, read_swallow_excitations
@@ -115,7 +137,14 @@ class Swallow(Scene):
         if keep_out:
             skins.append(ModelSkin(self.model, lumen.epiglottis, name="epiglottis", **masters))
         self.skins = {s.name: s for s in skins}
-        self.solver = CoupledSolver(self.model, skins=skins, refactor_every=int(p["refactor_every"]))
+        pairs = []
+        if p["contact"]:
+            # the maxilla's points (fixed) against the closed tongue surface: the maxilla mesh is open
+            maxilla = world_collidable(rigid["maxilla"].mesh, "maxilla", spacing=float(p["contact_spacing"]))
+            pairs = [(maxilla, fem_collidable(self.model, self.model.fems[0], name="tongue"))]
+        self.solver = CoupledSolver(self.model, skins=skins, contact_pairs=pairs, margin=float(p["contact_margin"]),
+                                    refactor_every=self.refactor_every)
+        self.contact_stats = {"max contacts": 0, "min gap (mm)": math.inf}
         self.state = self.model.state()
         self.solver.update_skin_points(self.state)
         self.control = self.model.control()
@@ -141,9 +170,19 @@ class Swallow(Scene):
         recorder.add_mesh("tongue", st.node_q, self.surface, color=(0.8, 0.3, 0.3))
         recorder.add_points("bolus", radius=0.5 * dx, color=(0.3, 0.5, 0.9))
 
-    def step(self, dt: float):
+    def step_tongue(self, dt: float):
+        """The solid part of a step: the excitations at the step's end, the tongue (with its palate
+        contacts) and the skins; ``self.time`` is left to the caller."""
         self.control.exciter_activation[:] = self.schedule.at(self.time + dt)
         self.solver.step(self.state, self.state, self.control, dt)
+        gaps = self.solver.last_contacts["gap"]
+        if len(gaps):
+            cs = self.contact_stats
+            cs["max contacts"] = max(cs["max contacts"], len(gaps))
+            cs["min gap (mm)"] = min(cs["min gap (mm)"], 1e3 * float(gaps.min()))
+
+    def step(self, dt: float):
+        self.step_tongue(dt)
         if self.coupling is not None:
             # the wall moves to the new skin and its forces are the skin forces of the next solid step
             self.coupling.exchange(self.state, self.control, dt)
@@ -184,7 +223,14 @@ class Swallow(Scene):
             "skipped exciters": list(self.schedule.skipped),
             "epiglottis": self.p["epiglottis"],
             "viscosity (Pa·s)": self.viscosity,
+            "contact": bool(self.p["contact"]),
+            "tongue refactor_every": self.refactor_every,
         }
+        if self.p["contact"]:
+            cs = self.contact_stats
+            out["max tongue–maxilla contacts"] = cs["max contacts"]
+            # the smallest gap of a maxilla point to the tongue at the start of a step (< 0: inside it)
+            out["smallest contact gap (mm)"] = round(cs["min gap (mm)"], 4) if cs["max contacts"] else None
         if vol < 1e-6 * float(self.p["volume_ml"]) * (1.0 - 1e-6) - self.dx**3:
             out["note"] = (f"only {vol * 1e6:.3g} mL fits behind the lips at dx = {self.dx * 1e3:.3g} mm "
                            f"(requested {self.p['volume_ml']} mL)")

@@ -183,6 +183,80 @@ def test_swallow_bad_input(wp, airway_data, tmp_path):
         run_scene("swallow", duration=0.005, params={"data": d, "viscosity": -1.0})
     with pytest.raises(InputError, match="no particle of spacing dx = 20 mm fits"):
         run_scene("swallow", duration=0.005, params={"data": d, "dx": 0.02})
+    with pytest.raises(InputError, match="contact changes the tongue's system every step, so it needs refactor_every=1"):
+        run_scene("swallow", duration=0.005, params={"data": d, "refactor_every": 10})
+    with pytest.raises(InputError, match="contact_margin must be a positive length"):
+        run_scene("swallow", duration=0.005, params={"data": d, "contact_margin": 0.0})
+    with pytest.raises(InputError, match="contact_spacing must be a positive length"):
+        run_scene("swallow", duration=0.005, params={"data": d, "contact_spacing": -1e-3})
+
+
+def signed_distances_to_open_mesh(points, faces, q):
+    """Signed distance (n,) of the points q to an open triangle mesh, NumPy, independent of Warp: the
+    distance to the closest point on any face (Ericson's Voronoi-region test), with the sign of
+    (q − c)·n of that face (of faces tied for closest, the one with the largest |(q − c)·n|):
+    positive on the side the face normals point to."""
+    A, B, C = (points[faces[:, k]] for k in range(3))
+    n = np.cross(B - A, C - A)
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    out = np.empty(len(q))
+    for s in range(0, len(q), 16):
+        p = q[s:s + 16, None, :]
+        ab, ac = B - A, C - A
+        d1, d2 = ((ab * (p - A)).sum(-1), (ac * (p - A)).sum(-1))
+        d3, d4 = ((ab * (p - B)).sum(-1), (ac * (p - B)).sum(-1))
+        d5, d6 = ((ab * (p - C)).sum(-1), (ac * (p - C)).sum(-1))
+        va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
+        with np.errstate(divide="ignore", invalid="ignore"):
+            den = va + vb + vc
+            c = A + (vb / den)[..., None] * ab + (vc / den)[..., None] * ac
+            for mask, e0, e1, t in (((vc <= 0) & (d1 >= 0) & (d3 <= 0), A, B, d1 / (d1 - d3)),
+                                    ((vb <= 0) & (d2 >= 0) & (d6 <= 0), A, C, d2 / (d2 - d6)),
+                                    ((va <= 0) & (d4 >= d3) & (d5 >= d6), B, C, (d4 - d3) / ((d4 - d3) + (d5 - d6)))):
+                c = np.where(mask[..., None], e0 + t[..., None] * (e1 - e0), c)
+        for mask, v in (((d1 <= 0) & (d2 <= 0), A), ((d3 >= 0) & (d4 <= d3), B), ((d6 >= 0) & (d5 <= d6), C)):
+            c = np.where(mask[..., None], v, c)
+        r = p - c
+        d = np.linalg.norm(r, axis=-1)
+        dn = (r * n).sum(-1)
+        tied = d <= d.min(1, keepdims=True) * (1 + 1e-9)
+        pick = np.where(tied, np.abs(dn), -1.0).argmax(1)
+        rows = np.arange(len(d))
+        out[s:s + 16] = np.sign(dn[rows, pick]) * d[rows, pick]
+    return out
+
+
+def test_palate_contact_keeps_the_tongue_below_the_maxilla(wp, airway_data):
+    """19 solid steps (0.095 s) of the swallow: without contact the rising tongue passes 3.9 mm through
+    the maxilla (teeth and anterior palate) by then; with contact (the default) its surface vertices
+    stay on the right side of the maxilla within 0.3 mm, by an independent NumPy distance to the open
+    maxilla mesh (normals out of the bone)."""
+    from warpskin.io.artisynth import load_rigid_meshes
+    from warpskin.recorder import Recorder
+    from warpskin.scenes.swallow import SCENE
+    from warpskin.skinning.distance_weights import fem_surface
+
+    maxilla = load_rigid_meshes(airway_data, ["maxilla"])["maxilla"].mesh
+    depth, scenes = {}, {}
+    for contact in (False, True):
+        sc = SCENE(data=str(airway_data), dx=DX, epiglottis="drop", contact=contact)
+        sc.setup(Recorder())
+        for k in range(19):
+            sc.step_tongue(sc.dt)
+            sc.time = (k + 1) * sc.dt
+        surface = np.unique(fem_surface(sc.tongue.hexes))
+        sd = signed_distances_to_open_mesh(maxilla.points, maxilla.faces, sc.state.node_q[surface])
+        depth[contact], scenes[contact] = max(0.0, -sd.min()), sc
+    print(f"tongue behind the maxilla at t = 0.095 s: {1e3 * depth[False]:.3f} mm without contact, "
+          f"{1e3 * depth[True]:.3f} mm with")
+    assert depth[False] > 2.0e-3  # the bound below is not met without contact
+    assert depth[True] < 0.3e-3
+    on = scenes[True]
+    s = on.summary()
+    assert on.solver.refactor_every == 1 and s["contact"] and s["tongue refactor_every"] == 1
+    assert s["max tongue–maxilla contacts"] > 0 and len(on.solver.last_contacts["gap"]) > 0  # active now
+    assert s["smallest contact gap (mm)"] > -0.3
+    assert scenes[False].solver.refactor_every == 10 and not scenes[False].solver.contact_pairs
 
 
 def test_swallow_two_way_puts_liquid_forces_on_the_skin(wp, airway_data):
