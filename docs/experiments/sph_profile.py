@@ -8,32 +8,19 @@ microseconds per sub-step by kernel, biggest first, and the graph-replay wall ti
 A stand-alone tool for development, not part of the package or the tests.
 """
 import collections
-import math
 import sys
 import time
 
-import numpy as np
 import warp as wp
 
-from warpskin.sph import FluidParams, MeshBoundary, WCSPHSolver, seed_mesh, sphere_mesh
-
-
-def build(device, use_graph):
-    volume, count = 5.0e-6, 5213
-    dx = (volume / count) ** (1.0 / 3.0)
-    R = (3 * count / (4 * math.pi)) ** (1.0 / 3.0) * dx + dx
-    sphere = sphere_mesh((0.0, 0.0, 0.0), R, subdivisions=4, name="bolus-container")
-    x = seed_mesh(sphere, dx)
-    x = x[np.argsort(np.linalg.norm(x, axis=1))[:count]]
-    p = FluidParams(dx=dx, viscosity=1e-3, max_speed=1.0)
-    return WCSPHSolver(p, x, boundaries=[MeshBoundary(sphere, spacing=dx)], device=device, use_graph=use_graph)
+from warpskin.benchmarks.sph import bolus_solver
 
 
 def main():
     device = sys.argv[1] if len(sys.argv) > 1 else "cuda:0"
     sim = float(sys.argv[2]) if len(sys.argv) > 2 else 0.005
     wp.init()
-    s = build(device, use_graph=False)
+    s = bolus_solver(device, use_graph=False)
     s.advance(0.005)
     wp.synchronize_device(device)
     wp.timing_begin(cuda_filter=wp.TIMING_KERNEL)
@@ -53,7 +40,7 @@ def main():
           f" kernels {gpu/n*1e3:.1f} us/sub-step")
     for name, ms in sorted(tot.items(), key=lambda kv: -kv[1]):
         print(f"  {ms/n*1e3:9.2f} us  {cnt[name]/n:5.2f}x  {name}")
-    g = build(device, use_graph=True)
+    g = bolus_solver(device, use_graph=True)
     g.advance(0.005)
     g.advance(0.005)
     wp.synchronize_device(device)

@@ -140,18 +140,28 @@ def _step(wp, device, n, repeat, substeps, sync):
             "graph": s.use_graph}
 
 
-def _bolus(wp, device, sim_time, sync, solver="wcsph"):
+#: the paper's bolus: 5213 particles of 5 mL of water, spacing (m)
+BOLUS_COUNT = 5213
+BOLUS_DX = (5.0e-6 / BOLUS_COUNT) ** (1.0 / 3.0)
+
+
+def bolus_solver(device, solver="wcsph", use_graph=None):
+    """The paper's 5 mL, 5213-particle water bolus (Δx ≈ 0.99 mm, c0 = 10 m/s) at rest in a closed
+    sphere one spacing larger than it: a WCSPH (or ``solver="dfsph"``) solver on ``device``."""
     from ..sph import DFSPHSolver, FluidParams, MeshBoundary, WCSPHSolver, seed_mesh, sphere_mesh
 
-    volume, count = 5.0e-6, 5213
-    dx = (volume / count) ** (1.0 / 3.0)
+    count, dx = BOLUS_COUNT, BOLUS_DX
     R = (3 * count / (4 * math.pi)) ** (1.0 / 3.0) * dx + dx
     sphere = sphere_mesh((0.0, 0.0, 0.0), R, subdivisions=4, name="bolus-container")
     x = seed_mesh(sphere, dx)
     x = x[np.argsort(np.linalg.norm(x, axis=1))[:count]]
     p = FluidParams(dx=dx, viscosity=1e-3, max_speed=1.0)
     cls = DFSPHSolver if solver == "dfsph" else WCSPHSolver
-    s = cls(p, x, boundaries=[MeshBoundary(sphere, spacing=dx)], device=device)
+    return cls(p, x, boundaries=[MeshBoundary(sphere, spacing=dx)], device=device, use_graph=use_graph)
+
+
+def _bolus(wp, device, sim_time, sync, solver="wcsph"):
+    s = bolus_solver(device, solver)
     frame = 1.0 / 200.0 if device.is_cuda else sim_time
     s.advance(frame)  # warm-up (and graph capture on CUDA)
     sync()
@@ -162,7 +172,7 @@ def _bolus(wp, device, sim_time, sync, solver="wcsph"):
         t += frame
     sync()
     wall = time.perf_counter() - t0
-    return {"case": "bolus" if solver == "wcsph" else "bolus_dfsph", "n": s.n, "boundary": s.nb, "dx_mm": dx * 1e3, "substeps": s.last_substeps,
+    return {"case": "bolus" if solver == "wcsph" else "bolus_dfsph", "n": s.n, "boundary": s.nb, "dx_mm": BOLUS_DX * 1e3, "substeps": s.last_substeps,
             "sim_s": t, "wall_s": wall, "wall_s_per_sim_s": wall / t, "leaks": s.count_leaks(), "graph": s.use_graph}
 
 
