@@ -160,6 +160,7 @@ class Swallow(Scene):
         self.x_start = x0.copy()
         self.container_start = box.points.copy()
         self.max_speed = 0.0
+        self.max_moved = 0.0  # largest wall-vertex displacement (m) at the end of any step so far
         self.surface = fem_surface(self.tongue.hexes)
         self.dx = dx
 
@@ -191,7 +192,12 @@ class Swallow(Scene):
                 wall.set_target(self.state.skin_points[name])
             self.fluid.advance(dt)
         self.max_speed = max(self.max_speed, self.fluid.max_fluid_speed())
+        self.max_moved = max(self.max_moved, self._wall_displacement())
         self.time += dt
+
+    def _wall_displacement(self) -> float:
+        """Largest distance (m) of a lumen wall vertex from its rest position, now."""
+        return float(np.linalg.norm(self.walls["lumen"].points - self.container_start, axis=1).max())
 
     def record(self, recorder, time: float):
         st, f = self.state, self.fluid
@@ -208,7 +214,6 @@ class Swallow(Scene):
     def summary(self) -> dict:
         f = self.fluid
         x = f.positions()
-        moved = np.linalg.norm(self.walls["lumen"].points - self.container_start, axis=1).max()
         vol = self.bolus_volume()
         out = {
             "particles": f.n,
@@ -219,7 +224,8 @@ class Swallow(Scene):
                                                  round(float(1e3 * x[:, 0].mean()), 3)],
             "max particle speed (m/s)": round(self.max_speed, 5),
             "substeps": f.step_count,
-            "max wall displacement (mm)": round(float(1e3 * moved), 4),
+            "max wall displacement (mm)": round(1e3 * self.max_moved, 4),  # over the run, at step ends
+            "wall displacement at the end (mm)": round(1e3 * self._wall_displacement(), 4),
             "skipped exciters": list(self.schedule.skipped),
             "epiglottis": self.p["epiglottis"],
             "viscosity (Pa·s)": self.viscosity,

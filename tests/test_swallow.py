@@ -158,6 +158,10 @@ def test_swallow_runs_keeps_liquid_in_moving_skin_and_writes_usd(wp, airway_data
     assert "only" in s["note"] and s["bolus volume (mL)"] < 5.0  # 5 mL does not fit at 3 mm: reported
     # the container moved with the tongue, and the particles with it
     assert s["max wall displacement (mm)"] > 0.1
+    # at the end: the skin's own points against the container at rest; the maximum is over every step
+    end = 1e3 * np.linalg.norm(sc.state.skin_points["lumen"] - sc.container_start, axis=1).max()
+    assert s["wall displacement at the end (mm)"] == pytest.approx(end, abs=1e-3)
+    assert s["max wall displacement (mm)"] >= s["wall displacement at the end (mm)"]
     assert np.abs(x - x0).max() > 0
     assert s["substeps"] >= 2 and s["skipped exciters"] == [] and s["max particle speed (m/s)"] > 0
     assert s["bolus centroid x start, end (mm)"][0] == pytest.approx(1e3 * x0[:, 0].mean(), abs=1e-3)
