@@ -4,7 +4,11 @@ Conventions: positions in m, velocities in m/s, densities in kg/m³, pressures i
 in m/s². ``H`` is the kernel *support radius* (m): W(r) = 0 for r ≥ H. ``kind`` selects the kernel:
 0 = cubic spline (Monaghan; in support-radius form W = 8/(πH³)·{6q³−6q²+1, 2(1−q)³}), 1 = Wendland C2
 (W = 21/(2πH³)·(1−q)⁴(1+4q)), q = r/H. Neighbours come from a ``wp.HashGrid`` whose cell width is H;
-the grid returns whole cells (and hash collisions), so every kernel checks the distance itself.
+the grid returns whole cells (and hash collisions), so every grid walk checks the distance itself.
+The fluid terms do not walk the grid: once per sub-step :func:`build_neighbor_lists` writes each
+fluid particle's fluid and wall neighbours into a :class:`NeighborList` (a grid query of radius H
+visits 27 cells of about 8 particles each for some 33 neighbours, so one walk and lists for every
+term does a fraction of the distance checks), and the terms loop over those lists.
 
 Periodic domains: ``shifts`` (k,) vec3 are the image offsets to try for every query point (just
 (0,0,0) for a non-periodic domain; the 3ᵈ combinations of 0, ±L along the d periodic axes otherwise).
@@ -109,6 +113,103 @@ def list_neighbors(
             if wp.length(xs - points[j]) < radius:
                 ids[c] = j
                 c += 1
+
+
+# --------------------------------------------------------------------------------------------------
+# per-sub-step neighbour lists of the fluid particles (built from the hash grids, read by every term)
+# --------------------------------------------------------------------------------------------------
+@wp.struct
+class NeighborList:
+    """Fluid and wall neighbour lists of the n fluid particles, one row per particle in the fluid
+    hash grid's cell order: row r belongs to particle ``wp.hash_grid_point_id(grid, r)``, so the
+    threads of a warp walk rows of nearby particles. Slot k of row r of the fluid list is
+    ``fluid[r * f_row + k * f_slot]`` (CUDA: f_row = 1, f_slot = n, so a warp reads one contiguous
+    run per slot; CPU: f_row = capacity, f_slot = 1), likewise for the wall list. Counts are clamped
+    to the capacities; the true largest counts go to a separate ``peak`` array. ``period`` (m) gives
+    the minimum-image separation on periodic axes (0 = not periodic)."""
+
+    grid: wp.uint64
+    fluid: wp.array(dtype=wp.int32)
+    fluid_count: wp.array(dtype=wp.int32)
+    wall: wp.array(dtype=wp.int32)
+    wall_count: wp.array(dtype=wp.int32)
+    f_row: int
+    f_slot: int
+    f_cap: int
+    w_row: int
+    w_slot: int
+    w_cap: int
+    period: wp.vec3
+
+
+@wp.func
+def separation(xi: wp.vec3, xj: wp.vec3, period: wp.vec3):
+    """x_i − x_j (m), as the nearest periodic image on the axes with period L > 0 (needs L > 2H)."""
+    d = xi - xj
+    for k in range(3):
+        if period[k] > 0.0:
+            d[k] = d[k] - period[k] * wp.round(d[k] / period[k])
+    return d
+
+
+@wp.func
+def fluid_neighbor(nl: NeighborList, r: int, k: int):
+    return nl.fluid[r * nl.f_row + k * nl.f_slot]
+
+
+@wp.func
+def wall_neighbor(nl: NeighborList, r: int, k: int):
+    return nl.wall[r * nl.w_row + k * nl.w_slot]
+
+
+@wp.kernel
+def build_neighbor_lists(
+    nl: NeighborList,
+    x: wp.array(dtype=wp.vec3),
+    bgrid: wp.uint64,
+    xb: wp.array(dtype=wp.vec3),
+    nb: int,
+    radius: float,
+    shifts: wp.array(dtype=wp.vec3),
+    peak: wp.array(dtype=wp.int32),
+):
+    """Row r: the fluid particles j ≠ i and the boundary particles b with |x_i + s − x_j| < radius
+    (m) under some image shift s (both hash grids built on the current positions). Only the first
+    f_cap / w_cap are stored; peak[0], peak[1] = max over rows of the true counts."""
+    r = wp.tid()
+    i = wp.hash_grid_point_id(nl.grid, r)
+    xi = x[i]
+    cf = int(0)
+    cb = int(0)
+    for s in range(shifts.shape[0]):
+        xs = xi + shifts[s]
+        q = wp.hash_grid_query(nl.grid, xs, radius)
+        j = int(0)
+        while wp.hash_grid_query_next(q, j):
+            if j != i:
+                if wp.length(xs - x[j]) < radius:
+                    if cf < nl.f_cap:
+                        nl.fluid[r * nl.f_row + cf * nl.f_slot] = j
+                    cf += 1
+        if nb > 0:
+            qb = wp.hash_grid_query(bgrid, xs, radius)
+            b = int(0)
+            while wp.hash_grid_query_next(qb, b):
+                if wp.length(xs - xb[b]) < radius:
+                    if cb < nl.w_cap:
+                        nl.wall[r * nl.w_row + cb * nl.w_slot] = b
+                    cb += 1
+    nl.fluid_count[r] = wp.min(cf, nl.f_cap)
+    nl.wall_count[r] = wp.min(cb, nl.w_cap)
+    wp.atomic_max(peak, 0, cf)
+    wp.atomic_max(peak, 1, cb)
+
+
+@wp.kernel
+def neighbor_list_rows(grid: wp.uint64, particle: wp.array(dtype=wp.int32)):
+    """particle[r] = the fluid particle whose neighbours are in row r of a NeighborList."""
+    r = wp.tid()
+    particle[r] = wp.hash_grid_point_id(grid, r)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -224,34 +325,27 @@ def boundary_psi(
 # --------------------------------------------------------------------------------------------------
 @wp.kernel
 def fluid_density(
-    fgrid: wp.uint64,
+    nl: NeighborList,
     x: wp.array(dtype=wp.vec3),
     mass: float,
-    bgrid: wp.uint64,
     xb: wp.array(dtype=wp.vec3),
     psi: wp.array(dtype=float),
-    nb: int,
     H: float,
     kind: int,
-    shifts: wp.array(dtype=wp.vec3),
     rho: wp.array(dtype=float),
 ):
-    """ρ_i = Σ_j m W_ij + Σ_b ψ_b W_ib (kg/m³)."""
-    i = wp.hash_grid_point_id(fgrid, wp.tid())  # threads in grid-cell order: coherent neighbour loops
+    """ρ_i = m W(0) + Σ_j m W_ij + Σ_b ψ_b W_ib (kg/m³) over the neighbour lists."""
+    t = wp.tid()
+    i = wp.hash_grid_point_id(nl.grid, t)
     xi = x[i]
-    r = float(0.0)
-    for s in range(shifts.shape[0]):
-        xs = xi + shifts[s]
-        q = wp.hash_grid_query(fgrid, xs, H)
-        j = int(0)
-        while wp.hash_grid_query_next(q, j):
-            r += mass * kernel_w(wp.length(xs - x[j]), H, kind)
-        if nb > 0:
-            qb = wp.hash_grid_query(bgrid, xs, H)
-            b = int(0)
-            while wp.hash_grid_query_next(qb, b):
-                r += psi[b] * kernel_w(wp.length(xs - xb[b]), H, kind)
-    rho[i] = r
+    r_ = mass * kernel_w(0.0, H, kind)
+    for k in range(nl.fluid_count[t]):
+        j = fluid_neighbor(nl, t, k)
+        r_ += mass * kernel_w(wp.length(separation(xi, x[j], nl.period)), H, kind)
+    for k in range(nl.wall_count[t]):
+        b = wall_neighbor(nl, t, k)
+        r_ += psi[b] * kernel_w(wp.length(separation(xi, xb[b], nl.period)), H, kind)
+    rho[i] = r_
 
 
 @wp.kernel
@@ -292,22 +386,19 @@ def viscous_pair(c_mass: float, ri: float, rj: float, eta2: float, d: wp.vec3, r
 
 @wp.kernel
 def viscosity_accel(
-    fgrid: wp.uint64,
+    nl: NeighborList,
     x: wp.array(dtype=wp.vec3),
     v: wp.array(dtype=wp.vec3),
     rho: wp.array(dtype=float),
     mass: float,
     mu: float,
-    bgrid: wp.uint64,
     xb: wp.array(dtype=wp.vec3),
     vb: wp.array(dtype=wp.vec3),
     psi: wp.array(dtype=float),
-    nb: int,
     mu_wall: float,
     rho0: float,
     H: float,
     kind: int,
-    shifts: wp.array(dtype=wp.vec3),
     a: wp.array(dtype=wp.vec3),
 ):
     """Morris et al. 1997 laminar viscosity, added to a (m/s²):
@@ -315,52 +406,44 @@ def viscosity_accel(
     a_i += Σ_j m (μ+μ)(x_ij·∇W_ij) v_ij / (ρ_i ρ_j (r² + 0.01h²)) + Σ_b ψ_b (μ+μ_w)(x_ib·∇W_ib) v_ib / (ρ_i ρ0 (r² + 0.01h²)),
 
     μ the dynamic viscosity (Pa·s), h = H/2, v_b the wall velocity; μ_w = 0 gives a free-slip wall."""
-    i = wp.hash_grid_point_id(fgrid, wp.tid())  # threads in grid-cell order: coherent neighbour loops
+    t = wp.tid()
+    i = wp.hash_grid_point_id(nl.grid, t)
     xi = x[i]
     vi = v[i]
     ri = rho[i]
     eta2 = 0.01 * 0.25 * H * H
     acc = wp.vec3(0.0)
-    for s in range(shifts.shape[0]):
-        xs = xi + shifts[s]
-        q = wp.hash_grid_query(fgrid, xs, H)
-        j = int(0)
-        while wp.hash_grid_query_next(q, j):
-            d = xs - x[j]
+    for k in range(nl.fluid_count[t]):
+        j = fluid_neighbor(nl, t, k)
+        d = separation(xi, x[j], nl.period)
+        r = wp.length(d)
+        acc += viscous_pair(mass * (mu + mu), ri, rho[j], eta2, d, r, vi - v[j], H, kind)
+    if mu_wall > 0.0:
+        for k in range(nl.wall_count[t]):
+            b = wall_neighbor(nl, t, k)
+            d = separation(xi, xb[b], nl.period)
             r = wp.length(d)
-            if r < H and j != i:
-                acc += viscous_pair(mass * (mu + mu), ri, rho[j], eta2, d, r, vi - v[j], H, kind)
-        if nb > 0 and mu_wall > 0.0:
-            qb = wp.hash_grid_query(bgrid, xs, H)
-            b = int(0)
-            while wp.hash_grid_query_next(qb, b):
-                d = xs - xb[b]
-                r = wp.length(d)
-                if r < H:
-                    acc += viscous_pair(psi[b] * (mu + mu_wall), ri, rho0, eta2, d, r, vi - vb[b], H, kind)
+            acc += viscous_pair(psi[b] * (mu + mu_wall), ri, rho0, eta2, d, r, vi - vb[b], H, kind)
     a[i] = a[i] + acc
 
 
 @wp.kernel
 def pressure_viscosity_accel(
-    fgrid: wp.uint64,
+    nl: NeighborList,
     x: wp.array(dtype=wp.vec3),
     v: wp.array(dtype=wp.vec3),
     rho: wp.array(dtype=float),
     p: wp.array(dtype=float),
     mass: float,
     mu: float,
-    bgrid: wp.uint64,
     xb: wp.array(dtype=wp.vec3),
     vb: wp.array(dtype=wp.vec3),
     psi: wp.array(dtype=float),
-    nb: int,
     kappa: float,
     mu_wall: float,
     rho0: float,
     H: float,
     kind: int,
-    shifts: wp.array(dtype=wp.vec3),
     a: wp.array(dtype=wp.vec3),
 ):
     """Pressure and viscous accelerations in one pass over the neighbours; overwrites a (m/s²):
@@ -368,7 +451,8 @@ def pressure_viscosity_accel(
     a_i = −Σ_j m (p_i/ρ_i² + p_j/ρ_j²) ∇W_ij − κ Σ_b ψ_b (p_i/ρ_i²) ∇W_ib + (the Morris terms of
     :func:`viscosity_accel`, bit for bit). The boundary pressure term is Akinci et al. 2012's (the
     wall takes the fluid particle's own pressure). μ = 0 and μ_wall = 0 skip the viscous terms."""
-    i = wp.hash_grid_point_id(fgrid, wp.tid())  # threads in grid-cell order: coherent neighbour loops
+    t = wp.tid()
+    i = wp.hash_grid_point_id(nl.grid, t)
     xi = x[i]
     vi = v[i]
     ri = rho[i]
@@ -377,34 +461,27 @@ def pressure_viscosity_accel(
     eta2 = 0.01 * 0.25 * H * H
     acc_p = wp.vec3(0.0)
     acc_v = wp.vec3(0.0)
-    for s in range(shifts.shape[0]):
-        xs = xi + shifts[s]
-        q = wp.hash_grid_query(fgrid, xs, H)
-        j = int(0)
-        while wp.hash_grid_query_next(q, j):
-            d = xs - x[j]
-            r = wp.length(d)
-            if r < H and j != i:
-                rj = rho[j]
-                acc_p += pressure_pair(mass, di, p[j] / (rj * rj), d, r, H, kind)
-                if mu > 0.0:
-                    acc_v += viscous_pair(mass * (mu + mu), ri, rj, eta2, d, r, vi - v[j], H, kind)
-        if nb > 0:
-            qb = wp.hash_grid_query(bgrid, xs, H)
-            b = int(0)
-            while wp.hash_grid_query_next(qb, b):
-                d = xs - xb[b]
-                r = wp.length(d)
-                if r < H:
-                    acc_p += pressure_wall(psi[b], dib, d, r, H, kind)
-                    if mu_wall > 0.0:
-                        acc_v += viscous_pair(psi[b] * (mu + mu_wall), ri, rho0, eta2, d, r, vi - vb[b], H, kind)
+    for k in range(nl.fluid_count[t]):
+        j = fluid_neighbor(nl, t, k)
+        d = separation(xi, x[j], nl.period)
+        r = wp.length(d)
+        rj = rho[j]
+        acc_p += pressure_pair(mass, di, p[j] / (rj * rj), d, r, H, kind)
+        if mu > 0.0:
+            acc_v += viscous_pair(mass * (mu + mu), ri, rj, eta2, d, r, vi - v[j], H, kind)
+    for k in range(nl.wall_count[t]):
+        b = wall_neighbor(nl, t, k)
+        d = separation(xi, xb[b], nl.period)
+        r = wp.length(d)
+        acc_p += pressure_wall(psi[b], dib, d, r, H, kind)
+        if mu_wall > 0.0:
+            acc_v += viscous_pair(psi[b] * (mu + mu_wall), ri, rho0, eta2, d, r, vi - vb[b], H, kind)
     a[i] = acc_p + acc_v
 
 
 @wp.kernel
 def xsph_velocity(
-    fgrid: wp.uint64,
+    nl: NeighborList,
     x: wp.array(dtype=wp.vec3),
     v: wp.array(dtype=wp.vec3),
     rho: wp.array(dtype=float),
@@ -412,22 +489,18 @@ def xsph_velocity(
     eps: float,
     H: float,
     kind: int,
-    shifts: wp.array(dtype=wp.vec3),
     v_adv: wp.array(dtype=wp.vec3),
 ):
     """XSPH (Monaghan 1989) advection velocity v̂_i = v_i + ε Σ_j 2m/(ρ_i+ρ_j) (v_j − v_i) W_ij (m/s)."""
-    i = wp.hash_grid_point_id(fgrid, wp.tid())  # threads in grid-cell order: coherent neighbour loops
+    t = wp.tid()
+    i = wp.hash_grid_point_id(nl.grid, t)
     xi = x[i]
     vi = v[i]
     dv = wp.vec3(0.0)
-    for s in range(shifts.shape[0]):
-        xs = xi + shifts[s]
-        q = wp.hash_grid_query(fgrid, xs, H)
-        j = int(0)
-        while wp.hash_grid_query_next(q, j):
-            r = wp.length(xs - x[j])
-            if r < H and j != i:
-                dv += (2.0 * mass / (rho[i] + rho[j]) * kernel_w(r, H, kind)) * (v[j] - vi)
+    for k in range(nl.fluid_count[t]):
+        j = fluid_neighbor(nl, t, k)
+        r = wp.length(separation(xi, x[j], nl.period))
+        dv += (2.0 * mass / (rho[i] + rho[j]) * kernel_w(r, H, kind)) * (v[j] - vi)
     v_adv[i] = vi + eps * dv
 
 
@@ -607,43 +680,32 @@ def find_nonfinite(x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3), first
 # --------------------------------------------------------------------------------------------------
 @wp.kernel
 def dfsph_alpha(
-    fgrid: wp.uint64,
+    nl: NeighborList,
     x: wp.array(dtype=wp.vec3),
     rho: wp.array(dtype=float),
     mass: float,
-    bgrid: wp.uint64,
     xb: wp.array(dtype=wp.vec3),
     psi: wp.array(dtype=float),
-    nb: int,
     H: float,
     kind: int,
-    shifts: wp.array(dtype=wp.vec3),
     alpha: wp.array(dtype=float),
 ):
     """α_i = ρ_i / (|Σ_j m∇W_ij + Σ_b ψ_b∇W_ib|² + Σ_j |m∇W_ij|²) (m⁵/kg)."""
-    i = wp.hash_grid_point_id(fgrid, wp.tid())  # threads in grid-cell order: coherent neighbour loops
+    t = wp.tid()
+    i = wp.hash_grid_point_id(nl.grid, t)
     xi = x[i]
     gsum = wp.vec3(0.0)
     g2 = float(0.0)
-    for s in range(shifts.shape[0]):
-        xs = xi + shifts[s]
-        q = wp.hash_grid_query(fgrid, xs, H)
-        j = int(0)
-        while wp.hash_grid_query_next(q, j):
-            d = xs - x[j]
-            r = wp.length(d)
-            if r < H and j != i:
-                g = mass * kernel_grad(d, r, H, kind)
-                gsum += g
-                g2 += wp.dot(g, g)
-        if nb > 0:
-            qb = wp.hash_grid_query(bgrid, xs, H)
-            b = int(0)
-            while wp.hash_grid_query_next(qb, b):
-                d = xs - xb[b]
-                r = wp.length(d)
-                if r < H:
-                    gsum += psi[b] * kernel_grad(d, r, H, kind)
+    for k in range(nl.fluid_count[t]):
+        j = fluid_neighbor(nl, t, k)
+        d = separation(xi, x[j], nl.period)
+        g = mass * kernel_grad(d, wp.length(d), H, kind)
+        gsum += g
+        g2 += wp.dot(g, g)
+    for k in range(nl.wall_count[t]):
+        b = wall_neighbor(nl, t, k)
+        d = separation(xi, xb[b], nl.period)
+        gsum += psi[b] * kernel_grad(d, wp.length(d), H, kind)
     den = wp.dot(gsum, gsum) + g2
     a = float(0.0)
     if den > 1.0e-9 * mass * mass / (H * H * H * H * H * H * H * H):
@@ -653,42 +715,31 @@ def dfsph_alpha(
 
 @wp.kernel
 def density_rate(
-    fgrid: wp.uint64,
+    nl: NeighborList,
     x: wp.array(dtype=wp.vec3),
     v: wp.array(dtype=wp.vec3),
     mass: float,
-    bgrid: wp.uint64,
     xb: wp.array(dtype=wp.vec3),
     vb: wp.array(dtype=wp.vec3),
     psi: wp.array(dtype=float),
-    nb: int,
     H: float,
     kind: int,
-    shifts: wp.array(dtype=wp.vec3),
     drho: wp.array(dtype=float),
 ):
     """Dρ_i/Dt = Σ_j m (v_i − v_j)·∇W_ij + Σ_b ψ_b (v_i − v_b)·∇W_ib (kg/m³/s)."""
-    i = wp.hash_grid_point_id(fgrid, wp.tid())  # threads in grid-cell order: coherent neighbour loops
+    t = wp.tid()
+    i = wp.hash_grid_point_id(nl.grid, t)
     xi = x[i]
     vi = v[i]
     r_ = float(0.0)
-    for s in range(shifts.shape[0]):
-        xs = xi + shifts[s]
-        q = wp.hash_grid_query(fgrid, xs, H)
-        j = int(0)
-        while wp.hash_grid_query_next(q, j):
-            d = xs - x[j]
-            r = wp.length(d)
-            if r < H and j != i:
-                r_ += mass * wp.dot(vi - v[j], kernel_grad(d, r, H, kind))
-        if nb > 0:
-            qb = wp.hash_grid_query(bgrid, xs, H)
-            b = int(0)
-            while wp.hash_grid_query_next(qb, b):
-                d = xs - xb[b]
-                r = wp.length(d)
-                if r < H:
-                    r_ += psi[b] * wp.dot(vi - vb[b], kernel_grad(d, r, H, kind))
+    for k in range(nl.fluid_count[t]):
+        j = fluid_neighbor(nl, t, k)
+        d = separation(xi, x[j], nl.period)
+        r_ += mass * wp.dot(vi - v[j], kernel_grad(d, wp.length(d), H, kind))
+    for k in range(nl.wall_count[t]):
+        b = wall_neighbor(nl, t, k)
+        d = separation(xi, xb[b], nl.period)
+        r_ += psi[b] * wp.dot(vi - vb[b], kernel_grad(d, wp.length(d), H, kind))
     drho[i] = r_
 
 
@@ -730,43 +781,33 @@ def accumulate(a: wp.array(dtype=float), b: wp.array(dtype=float)):
 
 @wp.kernel
 def dfsph_correct_velocity(
-    fgrid: wp.uint64,
+    nl: NeighborList,
     x: wp.array(dtype=wp.vec3),
     rho: wp.array(dtype=float),
     kappa: wp.array(dtype=float),
     mass: float,
-    bgrid: wp.uint64,
     xb: wp.array(dtype=wp.vec3),
     psi: wp.array(dtype=float),
-    nb: int,
     dt: wp.array(dtype=float),
     H: float,
     kind: int,
-    shifts: wp.array(dtype=wp.vec3),
     v: wp.array(dtype=wp.vec3),
 ):
     """v_i −= dt (Σ_j m (κ_i/ρ_i + κ_j/ρ_j) ∇W_ij + Σ_b ψ_b (κ_i/ρ_i) ∇W_ib) (m/s)."""
-    i = wp.hash_grid_point_id(fgrid, wp.tid())  # threads in grid-cell order: coherent neighbour loops
+    t = wp.tid()
+    i = wp.hash_grid_point_id(nl.grid, t)
     xi = x[i]
     ki = kappa[i] / rho[i]
     dv = wp.vec3(0.0)
-    for s in range(shifts.shape[0]):
-        xs = xi + shifts[s]
-        q = wp.hash_grid_query(fgrid, xs, H)
-        j = int(0)
-        while wp.hash_grid_query_next(q, j):
-            d = xs - x[j]
-            r = wp.length(d)
-            if r < H and j != i:
-                dv += mass * (ki + kappa[j] / rho[j]) * kernel_grad(d, r, H, kind)
-        if nb > 0 and ki > 0.0:
-            qb = wp.hash_grid_query(bgrid, xs, H)
-            b = int(0)
-            while wp.hash_grid_query_next(qb, b):
-                d = xs - xb[b]
-                r = wp.length(d)
-                if r < H:
-                    dv += psi[b] * ki * kernel_grad(d, r, H, kind)
+    for k in range(nl.fluid_count[t]):
+        j = fluid_neighbor(nl, t, k)
+        d = separation(xi, x[j], nl.period)
+        dv += mass * (ki + kappa[j] / rho[j]) * kernel_grad(d, wp.length(d), H, kind)
+    if ki > 0.0:
+        for k in range(nl.wall_count[t]):
+            b = wall_neighbor(nl, t, k)
+            d = separation(xi, xb[b], nl.period)
+            dv += psi[b] * ki * kernel_grad(d, wp.length(d), H, kind)
     v[i] = v[i] - dt[0] * dv
 
 

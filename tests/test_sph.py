@@ -437,7 +437,7 @@ def test_fused_pressure_viscosity_kernel_equals_the_two_terms(wp, no_slip_wall):
     x = seed_box((dx / 2,) * 3, (0.06 - dx / 2, 0.05, 0.04 - dx / 2), dx)
     s = WCSPHSolver(p, x, boundaries=[MeshBoundary(box_mesh((0, 0, 0), (0.06, 0.08, 0.04), spacing=dx), spacing=dx)])
     s.advance(0.01)  # some motion
-    s.fgrid.build()
+    T.neighbor_lists(wp, s)
     T.density(wp, s, p)
     T.pressure(wp, s, p)
     T.pressure_viscous_acceleration(wp, s, FluidParams(dx=dx, viscosity=0.0, wall_viscosity=0.0, max_speed=1.0))
@@ -492,3 +492,76 @@ def test_moving_wall_volumes_only_where_the_liquid_reaches(wp, monkeypatch):
     (xa, pa), (xf, pf) = run(False), run(True)
     np.testing.assert_array_equal(xa, xf)
     np.testing.assert_array_equal(pa, pf)  # all volumes fresh after each outer step
+
+
+@pytest.mark.parametrize("periodic", [False, True])
+@pytest.mark.parametrize("slot_major", [False, True])
+def test_solver_neighbour_lists_equal_brute_force(wp, periodic, slot_major):
+    """The per-sub-step lists every fluid term reads hold exactly the fluid particles (self
+    excluded) and the wall particles nearer than H, against float64 brute force (minimum image on
+    periodic axes), in the CPU's row-major and CUDA's slot-major layouts; and they grow."""
+    from warpskin.sph import terms as T
+    from warpskin.sph.neighbors import NeighborLists
+
+    rng = np.random.default_rng(4)
+    dx = 0.01
+    if periodic:
+        L = (0.06, 0.0, 0.05)
+        x = seed_box((0, 0.01, 0), (0.06, 0.05, 0.05), dx)
+        x = x + rng.normal(0, 0.2 * dx, x.shape)
+        x[:, 0] = np.mod(x[:, 0], 0.06)
+        x[:, 2] = np.mod(x[:, 2], 0.05)
+        walls = [MeshBoundary(plates_mesh(0.06, 0.05, 0.06, dx), spacing=dx, require_closed=False, guard=False)]
+        s = WCSPHSolver(FluidParams(dx=dx), x, boundaries=walls, period=L, domain_lo=(0, 0, 0))
+    else:
+        L = None
+        x = seed_box((dx / 2,) * 3, (0.06 - dx / 2, 0.05, 0.04 - dx / 2), dx)
+        x = x + rng.normal(0, 0.1 * dx, x.shape)
+        box = box_mesh((-0.002, -0.002, -0.002), (0.062, 0.08, 0.042), spacing=dx)
+        s = WCSPHSolver(FluidParams(dx=dx), x, boundaries=[MeshBoundary(box, spacing=dx)])
+    p = s.params
+    lists = NeighborLists(s.fgrid, s.bgrid, s.n, p.H, period=L, slot_major=slot_major)
+    s.nlists = lists
+    T.neighbor_lists(wp, s)
+    assert lists.overflow() is not None  # capacity 0 only counts
+    assert lists.grow_if_needed() and min(lists.capacity) >= lists.MIN_CAPACITY
+    T.neighbor_lists(wp, s)
+    assert lists.overflow() is None
+    xf = s.positions()
+    xb = s.xb.numpy()[: s.nb].astype(np.float64)
+    rf = brute_pairs(xf, xf, p.H, L)
+    rb = brute_pairs(xf, xb, p.H, L)
+    pairs = 0
+    for which, r in (("fluid", rf), ("wall", rb)):
+        offsets, ids = lists.csr(which)
+        for i in range(s.n):
+            got = ids[offsets[i]:offsets[i + 1]].tolist()
+            want = set(np.nonzero(r[i] < p.H)[0].tolist()) - ({i} if which == "fluid" else set())
+            ambiguous = set(np.nonzero(np.abs(r[i] - p.H) < 1e-6)[0].tolist())
+            assert len(got) == len(set(got)), f"duplicate {which} neighbour of particle {i}"
+            assert set(got) - ambiguous == want - ambiguous, f"{which} neighbours of particle {i}"
+            pairs += len(want)
+    assert pairs > 20 * s.n and (offsets[1:] > offsets[:-1]).any()  # walls seen too
+    # growth: a largest count near the capacity re-allocates with head-room; the new lists are complete
+    f, w = lists.capacity
+    lists.peak.assign(np.array([f, w - 1], np.int32))
+    assert lists.grow_if_needed() and lists.capacity[0] >= 1.5 * f and lists.capacity[1] >= 1.5 * (w - 1)
+    lists.reset_peaks()
+    T.neighbor_lists(wp, s)
+    offsets, ids = lists.csr("fluid")
+    assert sum(len(set(ids[offsets[i]:offsets[i + 1]])) for i in range(s.n)) == (rf < p.H).sum() - s.n
+
+
+def test_neighbour_list_overflow_is_an_error(wp):
+    """Fixed capacities below the real neighbour counts stop with a SimulationError naming the
+    counts (never a truncated sum); bad capacities are an InputError."""
+    from warpskin.errors import SimulationError
+
+    dx = 0.01
+    x = seed_box((0, 0, 0), (0.05, 0.05, 0.05), dx)
+    with pytest.raises(SimulationError, match=r"fluid: a particle had \d+ neighbours, capacity 10"):
+        WCSPHSolver(FluidParams(dx=dx), x, max_neighbors=(10, 10))
+    with pytest.raises(InputError, match="max_neighbors"):
+        WCSPHSolver(FluidParams(dx=dx), x, max_neighbors=(10,))
+    s = WCSPHSolver(FluidParams(dx=dx), x, max_neighbors=(40, 1))
+    assert s.nlists.capacity == (40, 1)

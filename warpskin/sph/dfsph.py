@@ -66,9 +66,7 @@ class DFSPHSolver(WCSPHSolver):
         err = 0.0
         self.kappa_sum.zero_()
         while it < self.max_iterations:
-            wp.launch(K.density_rate, dim=self.n,
-                      inputs=[self.fgrid.grid.id, self.x, self.v, self.mass, self.bgrid.grid.id, self.xb, self.vb,
-                              self.psi, self.nb, p.H, p.kind, self.shifts], outputs=[self.drho], device=self.device)
+            T.density_rate(wp, self, p)
             self._err.zero_()
             wp.launch(K.dfsph_stiffness, dim=self.n,
                       inputs=[self.rho, self.drho, self.alpha, p.rho0, self.dt, mode], outputs=[self.kappa, self._err],
@@ -76,10 +74,7 @@ class DFSPHSolver(WCSPHSolver):
             err = float(self._err.numpy()[0]) / (self.n * p.rho0)
             if it >= 1 and err <= tolerance:
                 break
-            wp.launch(K.dfsph_correct_velocity, dim=self.n,
-                      inputs=[self.fgrid.grid.id, self.x, self.rho, self.kappa, self.mass, self.bgrid.grid.id, self.xb,
-                              self.psi, self.nb, self.dt, p.H, p.kind, self.shifts], outputs=[self.v],
-                      device=self.device)
+            T.dfsph_correct_velocity(wp, self, p)
             wp.launch(K.accumulate, dim=self.n, inputs=[self.kappa_sum, self.kappa], device=self.device)
             it += 1
         if err != err:
@@ -92,11 +87,9 @@ class DFSPHSolver(WCSPHSolver):
         g = wp.vec3(*self.gravity)
         two_way = [b for b in self.boundaries if b.two_way]
         for k in range(n):
-            self.fgrid.build()
+            T.neighbor_lists(wp, self)
             T.density(wp, self, p)
-            wp.launch(K.dfsph_alpha, dim=self.n,
-                      inputs=[self.fgrid.grid.id, self.x, self.rho, self.mass, self.bgrid.grid.id, self.xb, self.psi,
-                              self.nb, p.H, p.kind, self.shifts], outputs=[self.alpha], device=self.device)
+            T.dfsph_alpha(wp, self, p)
             it_div, _ = self._project(1, self.divergence_tolerance)
             self.a.zero_()
             T.viscous_acceleration(wp, self, p)

@@ -80,3 +80,124 @@ class NeighborGrid:
             device=self.device,
         )
         return offsets, ids.numpy()[: offsets[-1]]
+
+
+class NeighborLists:
+    """Per-sub-step neighbour lists of n fluid particles (see ``kernels.sph.NeighborList``): the
+    fluid particles and the wall (boundary) particles within ``radius`` (m) of each.
+
+    ``build(x, xb, nb, shifts)`` fills them from the two hash grids (both built on the current
+    positions). Capacities (neighbours per particle) start from the seeded state's counts with
+    head-room and grow between outer steps (:meth:`grow_if_needed`) when the largest count comes
+    near them; a count above the capacity within one outer step is an error (:meth:`check`),
+    never a silently truncated sum. ``fixed`` capacities (fluid, wall) switch the growth off.
+    The rows are laid out for the device: slot-major on CUDA (coalesced), row-major on the CPU."""
+
+    #: head-room over the largest count seen, and the smallest capacity
+    HEADROOM = 1.5
+    MIN_CAPACITY = 16
+
+    def __init__(self, fgrid: NeighborGrid, bgrid: NeighborGrid, n: int, radius: float, *, period=None,
+                 capacity=None, slot_major: bool | None = None):
+        from ..device import init_warp
+        from ..kernels import sph as K
+
+        self.wp = wp = init_warp()
+        self.K = K
+        self.fgrid, self.bgrid = fgrid, bgrid
+        self.device = fgrid.device
+        self.n = int(n)
+        self.radius = float(radius)
+        self.period = wp.vec3(*(np.zeros(3) if period is None else np.asarray(period, dtype=np.float64)))
+        self.peak = wp.zeros(2, dtype=wp.int32, device=self.device)
+        #: slot-major rows (coalesced on CUDA, the default there) or row-major (the CPU default)
+        self.slot_major = self.device.is_cuda if slot_major is None else bool(slot_major)
+        self.fixed = capacity is not None
+        if capacity is not None:
+            cap = tuple(int(c) for c in capacity)
+            if len(cap) != 2 or min(cap) < 1:
+                raise InputError(f"max_neighbors must be two capacities ≥ 1 (fluid, wall), got {capacity!r}")
+        else:
+            cap = (0, 0)
+        self._allocate(*cap)
+
+    def _allocate(self, f_cap: int, w_cap: int):
+        wp = self.wp
+        dev = self.device
+        n = self.n
+        nl = self.K.NeighborList()
+        nl.grid = self.fgrid.grid.id
+        nl.fluid = wp.zeros(max(1, n * f_cap), dtype=wp.int32, device=dev)
+        nl.wall = wp.zeros(max(1, n * w_cap), dtype=wp.int32, device=dev)
+        nl.fluid_count = wp.zeros(n, dtype=wp.int32, device=dev)
+        nl.wall_count = wp.zeros(n, dtype=wp.int32, device=dev)
+        nl.f_row, nl.f_slot = (1, n) if self.slot_major else (f_cap, 1)
+        nl.w_row, nl.w_slot = (1, n) if self.slot_major else (w_cap, 1)
+        nl.f_cap, nl.w_cap = int(f_cap), int(w_cap)
+        nl.period = self.period
+        self.lists = nl
+        self.capacity = (int(f_cap), int(w_cap))
+
+    def build(self, x, xb, nb: int, shifts, block_dim: int = 256):
+        """Fill the lists from the fluid grid (over x) and the wall grid (over xb, nb particles)."""
+        self.lists.grid = self.fgrid.grid.id
+        self.wp.launch(self.K.build_neighbor_lists, dim=self.n, block_dim=block_dim,
+                       inputs=[self.lists, x, self.bgrid.grid.id, xb, int(nb), self.radius, shifts],
+                       outputs=[self.peak], device=self.device)
+
+    def csr(self, which: str = "fluid"):
+        """The last build's ``which`` ("fluid" or "wall") lists by particle index, as CSR NumPy arrays
+        (offsets (n+1,) int64, ids (offsets[-1],) int32), each particle's ids in stored order."""
+        wp = self.wp
+        if which not in ("fluid", "wall"):
+            raise InputError(f"csr: which must be 'fluid' or 'wall', got {which!r}")
+        nl = self.lists
+        rows = wp.zeros(self.n, dtype=wp.int32, device=self.device)
+        wp.launch(self.K.neighbor_list_rows, dim=self.n, inputs=[nl.grid], outputs=[rows], device=self.device)
+        rows = rows.numpy()
+        if which == "fluid":
+            flat, count, row, slot = nl.fluid.numpy(), nl.fluid_count.numpy(), nl.f_row, nl.f_slot
+        else:
+            flat, count, row, slot = nl.wall.numpy(), nl.wall_count.numpy(), nl.w_row, nl.w_slot
+        c = np.zeros(self.n, np.int64)
+        c[rows] = count
+        offsets = np.zeros(self.n + 1, np.int64)
+        np.cumsum(c, out=offsets[1:])
+        ids = np.zeros(offsets[-1], np.int32)
+        for r, i in enumerate(rows):
+            k = np.arange(count[r])
+            ids[offsets[i]:offsets[i + 1]] = flat[r * row + k * slot]
+        return offsets, ids
+
+    def peaks(self) -> tuple[int, int]:
+        """Largest (fluid, wall) neighbour counts of the builds since the last reset (host read)."""
+        f, w = self.peak.numpy().tolist()
+        return int(f), int(w)
+
+    def reset_peaks(self):
+        self.peak.zero_()
+
+    def overflow(self) -> str | None:
+        """A description of the lists that overflowed since the last reset, or None."""
+        f, w = self.peaks()
+        cf, cw = self.capacity
+        bad = [f"{what}: a particle had {c} neighbours, capacity {cap}"
+               for what, c, cap in (("fluid", f, cf), ("wall", w, cw)) if c > cap]
+        return "; ".join(bad) or None
+
+    def grow_if_needed(self, wall_floor: int = 0) -> bool:
+        """Re-allocate with head-room when a largest count exceeds 1/HEADROOM of its capacity (or
+        on the first call); ``wall_floor``: the most wall particles any wall particle has within the
+        radius (a fluid particle at the wall sees about as many), so that the wall lists are sized
+        for liquid that has not reached a wall yet. Returns True if the lists changed (captured
+        graphs must then be dropped)."""
+        if self.fixed:
+            return False
+        f, w = self.peaks()
+        w = max(w, int(wall_floor))
+        cf, cw = self.capacity
+        if f * self.HEADROOM <= cf and w * self.HEADROOM <= cw:
+            return False
+        new = tuple(max(self.MIN_CAPACITY, c, int(np.ceil(self.HEADROOM * m)) + 4) for m, c in ((f, cf), (w, cw)))
+        self._allocate(*new)
+        return True

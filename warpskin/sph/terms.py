@@ -49,10 +49,16 @@ def boundary_volumes(wp, s, p, only_near_fluid: bool = False):
             outputs=[s.psi], device=s.device)
 
 
+def neighbor_lists(wp, s):
+    """Re-bin the fluid and fill the neighbour lists (the wall grid must be built on the walls'
+    current positions)."""
+    s.fgrid.build()
+    s.nlists.build(s.x, s.xb, s.nb, s.shifts, block_dim=block_dim(s.n))
+
+
 def density(wp, s, p):
-    _launch(wp, K.fluid_density, s.n,
-              inputs=[s.fgrid.grid.id, s.x, s.mass, s.bgrid.grid.id, s.xb, s.psi, s.nb, p.H, p.kind, s.shifts],
-              outputs=[s.rho], device=s.device)
+    _launch(wp, K.fluid_density, s.n, inputs=[s.nlists.lists, s.x, s.mass, s.xb, s.psi, p.H, p.kind],
+            outputs=[s.rho], device=s.device)
 
 
 def pressure(wp, s, p):
@@ -63,8 +69,8 @@ def pressure(wp, s, p):
 def pressure_viscous_acceleration(wp, s, p):
     """Pressure and viscous accelerations into s.a (overwritten) in one pass over the neighbours."""
     _launch(wp, K.pressure_viscosity_accel, s.n,
-            inputs=[s.fgrid.grid.id, s.x, s.v, s.rho, s.p, s.mass, p.viscosity, s.bgrid.grid.id, s.xb, s.vb, s.psi,
-                    s.nb, p.wall_kappa, p.mu_wall, p.rho0, p.H, p.kind, s.shifts],
+            inputs=[s.nlists.lists, s.x, s.v, s.rho, s.p, s.mass, p.viscosity, s.xb, s.vb, s.psi, p.wall_kappa,
+                    p.mu_wall, p.rho0, p.H, p.kind],
             outputs=[s.a], device=s.device)
 
 
@@ -72,8 +78,8 @@ def viscous_acceleration(wp, s, p):
     if p.viscosity <= 0.0 and p.mu_wall <= 0.0:
         return
     _launch(wp, K.viscosity_accel, s.n,
-              inputs=[s.fgrid.grid.id, s.x, s.v, s.rho, s.mass, p.viscosity, s.bgrid.grid.id, s.xb, s.vb, s.psi, s.nb,
-                      p.mu_wall, p.rho0, p.H, p.kind, s.shifts],
+              inputs=[s.nlists.lists, s.x, s.v, s.rho, s.mass, p.viscosity, s.xb, s.vb, s.psi, p.mu_wall, p.rho0,
+                      p.H, p.kind],
               outputs=[s.a], device=s.device)
 
 
@@ -82,7 +88,7 @@ def advection_velocity(wp, s, p):
     if p.xsph <= 0.0:
         return s.v
     _launch(wp, K.xsph_velocity, s.n,
-              inputs=[s.fgrid.grid.id, s.x, s.v, s.rho, s.mass, p.xsph, p.H, p.kind, s.shifts], outputs=[s.v_adv], device=s.device)
+              inputs=[s.nlists.lists, s.x, s.v, s.rho, s.mass, p.xsph, p.H, p.kind], outputs=[s.v_adv], device=s.device)
     return s.v_adv
 
 
@@ -116,3 +122,19 @@ def probe_pressures(wp, s, p, probes, out):
     _launch(wp, K.probe_pressure, len(probes),
               inputs=[s.fgrid.grid.id, s.x, s.rho, s.p, s.mass, p.H, p.kind, s.shifts, probes], outputs=[out],
               device=s.device)
+
+
+def dfsph_alpha(wp, s, p):
+    _launch(wp, K.dfsph_alpha, s.n, inputs=[s.nlists.lists, s.x, s.rho, s.mass, s.xb, s.psi, p.H, p.kind],
+            outputs=[s.alpha], device=s.device)
+
+
+def density_rate(wp, s, p):
+    _launch(wp, K.density_rate, s.n, inputs=[s.nlists.lists, s.x, s.v, s.mass, s.xb, s.vb, s.psi, p.H, p.kind],
+            outputs=[s.drho], device=s.device)
+
+
+def dfsph_correct_velocity(wp, s, p):
+    _launch(wp, K.dfsph_correct_velocity, s.n,
+            inputs=[s.nlists.lists, s.x, s.rho, s.kappa, s.mass, s.xb, s.psi, s.dt, p.H, p.kind], outputs=[s.v],
+            device=s.device)

@@ -26,7 +26,7 @@ import numpy as np
 from ..errors import InputError, SimulationError
 from . import terms as T
 from .boundary import MeshBoundary
-from .neighbors import NeighborGrid, periodic_shifts
+from .neighbors import NeighborGrid, NeighborLists, periodic_shifts
 from .params import FluidParams
 
 
@@ -48,14 +48,16 @@ class WCSPHSolver:
 
     params: :class:`FluidParams`. velocities: (n, 3) m/s (default 0). period: (3,) periodic box
     lengths (m), 0 = not periodic, with ``domain_lo`` (3,) its lower corner. use_graph: capture the
-    sub-steps in a CUDA graph (default: on CUDA devices).
+    sub-steps in a CUDA graph (default: on CUDA devices). max_neighbors: fixed (fluid, wall)
+    neighbour-list capacities per particle (default: sized from the seeded state with head-room
+    and grown between outer steps; see :class:`~warpskin.sph.neighbors.NeighborLists`).
 
     Raises InputError for non-finite positions, or particles outside a closed container boundary or
     inside a closed obstacle (listing the first offender).
     """
 
     def __init__(self, params: FluidParams, positions, *, boundaries=(), velocities=None, device="cpu",
-                 period=None, domain_lo=None, use_graph=None):
+                 period=None, domain_lo=None, use_graph=None, max_neighbors=None):
         from ..device import init_warp, resolve_device
 
         self.wp = wp = init_warp()
@@ -109,6 +111,7 @@ class WCSPHSolver:
         self.near_fluid = wp.zeros(max(1, self.nb), dtype=wp.int32, device=dev)
         self.fgrid = NeighborGrid(self.x, params.H, period=period, device=dev)
         self.bgrid = NeighborGrid(self.xb, params.H, period=period, device=dev)
+        self.nlists = NeighborLists(self.fgrid, self.bgrid, self.n, params.H, period=period, capacity=max_neighbors)
         for b in self.boundaries:
             T.update_boundary_particles(wp, b, self.xb, self.vb)
         self._boundary_volumes()
@@ -130,8 +133,12 @@ class WCSPHSolver:
         #: gravity (3,) m/s² and settling damping ζ (1/s) of the next advance() (may be changed between calls)
         self.gravity = tuple(float(g) for g in params.gravity)
         self.damping = 0.0
-        # the density and pressure of the seeded state, for output before the first step
-        self.fgrid.build()
+        # the density and pressure of the seeded state, for output before the first step; the
+        # first build only counts neighbours (capacity 0 unless fixed), the lists are sized from it
+        T.neighbor_lists(wp, self)
+        if self.nlists.grow_if_needed(self._wall_crowding()):
+            T.neighbor_lists(wp, self)
+        self._check_lists("in the seeded state")
         T.density(wp, self, params)
         T.pressure(wp, self, params)
 
@@ -256,6 +263,7 @@ class WCSPHSolver:
         wp = self.wp
         self.dt.fill_(duration / n)
         self.substep_index.zero_()
+        self.nlists.reset_peaks()
         self._substep_count.fill_(n)
         self._inv_duration.fill_(1.0 / duration)
         for b, mv in zip(self.boundaries, moving):
@@ -275,7 +283,7 @@ class WCSPHSolver:
         g = wp.vec3(*self.gravity)
         two_way = [b for b in self.boundaries if b.two_way]
         for k in range(n):
-            self.fgrid.build()
+            T.neighbor_lists(wp, self)
             T.density(wp, self, p)
             T.pressure(wp, self, p)
             T.pressure_viscous_acceleration(wp, self, p)
@@ -334,6 +342,24 @@ class WCSPHSolver:
             raise SimulationError(
                 f"SPH: particle {i} has a non-finite position or velocity after step {self.step_count} "
                 f"(t = {self.time:.6g} s)")
+        self._check_lists(f"in the sub-steps before step {self.step_count} (t = {self.time:.6g} s)")
+        if self.nlists.grow_if_needed(self._wall_crowding() if any(moving) else 0):
+            self._graphs.clear()  # the captured launches hold the old lists
+
+    def _wall_crowding(self) -> int:
+        """The most boundary particles within H of any boundary particle (the wall grid must be
+        built on their current positions); 0 without walls."""
+        if self.nb == 0:
+            return 0
+        return int(self.bgrid.counts(self.xb).numpy()[: self.nb].max())
+
+    def _check_lists(self, when: str):
+        msg = self.nlists.overflow()
+        if msg:
+            raise SimulationError(
+                f"SPH: the neighbour lists overflowed {when} ({msg}); the liquid is compressed far beyond a "
+                f"weakly compressible liquid, or walls fold onto it. Pass max_neighbors=(fluid, wall) larger "
+                f"than these counts, or check the time step and speed of sound")
 
     # ----- results --------------------------------------------------------------------------------
     def positions(self) -> np.ndarray:
