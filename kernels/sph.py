@@ -773,6 +773,44 @@ def dfsph_stiffness(
 
 
 @wp.kernel
+def dfsph_convergence(
+    err: wp.array(dtype=float),
+    scale: float,
+    tolerance: float,
+    max_iterations: int,
+    iteration: wp.array(dtype=wp.int32),
+    correct: wp.array(dtype=wp.int32),
+    again: wp.array(dtype=wp.int32),
+    record: wp.array(dtype=float),
+    slot: int,
+):
+    """The device-side loop control of one DFSPH projection (launched with dim 1, so the Jacobi
+    iterations replay inside a CUDA graph): e = err[0]·scale is the mean relative error of the
+    stiffness just computed. Converged (iteration ≥ 1 and e ≤ tolerance) or not finite: stop
+    without correcting. Otherwise correct = 1, iteration += 1, and go on while iteration <
+    max_iterations. record[slot] = iterations done, record[slot + 1] = e."""
+    e = err[0] * scale
+    it = iteration[0]
+    if (it >= 1 and e <= tolerance) or not wp.isfinite(e):
+        correct[0] = 0
+        again[0] = 0
+    else:
+        correct[0] = 1
+        it = it + 1
+        iteration[0] = it
+        again[0] = int(it < max_iterations)
+    record[slot] = float(it)
+    record[slot + 1] = e
+
+
+@wp.kernel
+def multiply(a: wp.array(dtype=float), b: wp.array(dtype=float), out: wp.array(dtype=float)):
+    """out = a · b elementwise."""
+    i = wp.tid()
+    out[i] = a[i] * b[i]
+
+
+@wp.kernel
 def accumulate(a: wp.array(dtype=float), b: wp.array(dtype=float)):
     """a += b."""
     i = wp.tid()

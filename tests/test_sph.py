@@ -299,6 +299,28 @@ def test_graph_captured_substeps_match_plain_stepping(wp):
     np.testing.assert_array_equal(out[0], out[1])
 
 
+def test_dfsph_graph_with_device_side_convergence_matches_plain_stepping(wp):
+    """DFSPH's projections loop on the device (conditional graph nodes): captured sub-steps give
+    bit-identical particles, iteration counts and density error to plain launches, and the
+    constant-density projection converges below its tolerance."""
+    dx = 0.01
+    p = FluidParams(dx=dx, viscosity=1e-3, max_speed=1.0)
+    x = seed_box((dx / 2,) * 3, (0.06 - dx / 2, 0.05, 0.04 - dx / 2), dx)
+    box = box_mesh((0, 0, 0), (0.06, 0.08, 0.04), spacing=dx)
+    out = []
+    for use_graph in (False, True):
+        s = DFSPHSolver(p, x, boundaries=[MeshBoundary(box, spacing=dx)], use_graph=use_graph)
+        for _ in range(3):
+            s.advance(0.01)
+        assert s.graph_error is None and (len(s._graphs) > 0) == use_graph
+        assert s.last_iterations[1] >= 1 and s.last_density_error <= s.density_tolerance
+        out.append((s.positions(), s.pressures(), s.last_iterations, s.last_density_error))
+    np.testing.assert_array_equal(out[0][0], out[1][0])
+    np.testing.assert_array_equal(out[0][1], out[1][1])
+    assert out[0][2:] == out[1][2:]
+    assert np.abs(out[0][1]).max() > 0
+
+
 def test_substep_graphs_are_reused_for_any_substep_count(wp):
     """Sub-steps run as graphs of 1, 2, 4 … 64 steps whose schedule lives on the device: outer steps
     of 5, 6 and 7 sub-steps need only the graphs of 1, 2 and 4 steps, and give bit-identical

@@ -11,7 +11,7 @@ Cases (each beside a SciPy/NumPy reference in the same process):
   fluid–fluid terms (cKDTree pairs, np.add.at scatters).
 - ``bolus``: the 5 mL, 5213-particle water bolus of the paper in a closed sphere (Δx ≈ 0.99 mm,
   c0 = 10 m/s): wall time per simulated second (the goal on an H100: < 10 s); ``bolus_dfsph`` the
-  same with the DFSPH solver (no graphs: it reads its convergence on the host).
+  same with the DFSPH solver (graphs too: its projections loop on the device).
 """
 
 from __future__ import annotations

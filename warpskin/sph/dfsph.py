@@ -5,7 +5,9 @@ One sub-step: densities and the factors α_i; a divergence-free projection of th
 (Jacobi iterations until the mean compression rate ·dt/ρ0 is below ``divergence_tolerance``);
 viscosity and gravity; a constant-density projection (until the mean predicted compression
 (ρ* − ρ0)/ρ0 is below ``density_tolerance``); x += dt v; walls moved and guarded. Both projections
-read their convergence on the host, so this solver does not use CUDA graphs. The time step is
+test their convergence on the device (``wp.capture_while`` / ``wp.capture_if``), so on CUDA the
+sub-steps replay as CUDA graphs with conditional nodes, like WCSPH's; every iteration reads the
+neighbour lists built once per sub-step (the positions do not change during the projections). The time step is
 limited by 0.2·dx/U instead of the speed of sound; the pressure output is ρ_i Σ κ_i over the
 constant-density iterations (Pa). Two-way wall forces count the constant-density projection and
 viscosity (not the divergence-free projection, which vanishes for a liquid at rest).
@@ -32,7 +34,6 @@ class DFSPHSolver(WCSPHSolver):
             raise InputError("DFSPHSolver: tolerances must be in (0, 0.1)")
         if max_iterations < 2:
             raise InputError("DFSPHSolver: max_iterations must be ≥ 2")
-        kwargs["use_graph"] = False
         super().__init__(params, positions, **kwargs)
         wp = self.wp
         dev = self.device
@@ -44,6 +45,11 @@ class DFSPHSolver(WCSPHSolver):
         self.kappa = wp.zeros(self.n, dtype=float, device=dev)
         self.kappa_sum = wp.zeros(self.n, dtype=float, device=dev)
         self._err = wp.zeros(1, dtype=float, device=dev)
+        # device-side loop control of the projections and their record (iterations, error) × 2
+        self._iteration = wp.zeros(1, dtype=wp.int32, device=dev)
+        self._correct = wp.zeros(1, dtype=wp.int32, device=dev)
+        self._again = wp.zeros(1, dtype=wp.int32, device=dev)
+        self._record = wp.zeros(4, dtype=float, device=dev)
         #: iterations of the last sub-step's projections and the density error they reached
         self.last_iterations = (0, 0)
         self.last_density_error = 0.0
@@ -58,28 +64,33 @@ class DFSPHSolver(WCSPHSolver):
     def _speed_limit(self) -> float:
         return 100.0 * max(self.params.max_speed, 1e-6)
 
-    def _project(self, mode: int, tolerance: float) -> tuple[int, float]:
-        """Jacobi iterations of one projection; returns (iterations, mean relative error)."""
+    def _project(self, mode: int, tolerance: float, slot: int):
+        """Jacobi iterations of one projection, controlled on the device (capturable: the loop is a
+        conditional graph node under capture, a host-checked loop otherwise). The iterations done and
+        the mean relative error reached go to self._record[slot], [slot + 1]."""
         wp = self.wp
         p = self.params
-        it = 0
-        err = 0.0
         self.kappa_sum.zero_()
-        while it < self.max_iterations:
+        self._iteration.zero_()
+        self._again.fill_(1)
+        scale = 1.0 / (self.n * p.rho0)
+
+        def correct():
+            T.dfsph_correct_velocity(wp, self, p)
+            wp.launch(K.accumulate, dim=self.n, inputs=[self.kappa_sum, self.kappa], device=self.device)
+
+        def iterate():
             T.density_rate(wp, self, p)
             self._err.zero_()
             wp.launch(K.dfsph_stiffness, dim=self.n,
                       inputs=[self.rho, self.drho, self.alpha, p.rho0, self.dt, mode], outputs=[self.kappa, self._err],
                       device=self.device)
-            err = float(self._err.numpy()[0]) / (self.n * p.rho0)
-            if it >= 1 and err <= tolerance:
-                break
-            T.dfsph_correct_velocity(wp, self, p)
-            wp.launch(K.accumulate, dim=self.n, inputs=[self.kappa_sum, self.kappa], device=self.device)
-            it += 1
-        if err != err:
-            raise SimulationError(f"DFSPH: non-finite density error at step {self.step_count} (t = {self.time:.6g} s)")
-        return it, err
+            wp.launch(K.dfsph_convergence, dim=1,
+                      inputs=[self._err, scale, tolerance, self.max_iterations, self._iteration],
+                      outputs=[self._correct, self._again, self._record, slot], device=self.device)
+            wp.capture_if(self._correct, on_true=correct)
+
+        wp.capture_while(self._again, iterate)
 
     def _substeps(self, n, moving):
         wp = self.wp
@@ -90,13 +101,13 @@ class DFSPHSolver(WCSPHSolver):
             T.neighbor_lists(wp, self)
             T.density(wp, self, p)
             T.dfsph_alpha(wp, self, p)
-            it_div, _ = self._project(1, self.divergence_tolerance)
+            self._project(1, self.divergence_tolerance, 0)
             self.a.zero_()
             T.viscous_acceleration(wp, self, p)
             T.kick(wp, self, g, self.damping)
-            it_rho, err = self._project(0, self.density_tolerance)
+            self._project(0, self.density_tolerance, 2)
             # pressure (Pa) of the constant-density projection, p_i = ρ_i Σ_iterations κ_i, for output
-            self.p.assign(self.kappa_sum.numpy() * self.rho.numpy())
+            wp.launch(K.multiply, dim=self.n, inputs=[self.kappa_sum, self.rho], outputs=[self.p], device=self.device)
             if two_way:
                 # the walls' share of that projection (ψ_b κ_i/ρ_i ∇W_ib = ψ_b p_i/ρ_i² ∇W_ib) and viscosity
                 T.wall_forces(wp, self, p)
@@ -105,5 +116,11 @@ class DFSPHSolver(WCSPHSolver):
             v_adv = T.advection_velocity(wp, self, p)
             T.drift(wp, self, v_adv)
             self._walls_to(moving)
-            self.last_iterations = (it_div, it_rho)
-            self.last_density_error = err
+
+    def _finish(self, duration, n, moving):
+        it_div, _, it_rho, err = self._record.numpy().tolist()
+        self.last_iterations = (int(it_div), int(it_rho))
+        self.last_density_error = float(err)
+        if err != err:
+            raise SimulationError(f"DFSPH: non-finite density error in the sub-steps before t = {self.time + duration:.6g} s")
+        super()._finish(duration, n, moving)
