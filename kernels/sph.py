@@ -205,6 +205,88 @@ def build_neighbor_lists(
     wp.atomic_max(peak, 1, cb)
 
 
+@wp.func
+def cell_query(grid: wp.uint64, xs: wp.vec3, cell: int, width: float):
+    """A hash-grid query of the single cell at offset (cell // 9 − 1, cell // 3 % 3 − 1, cell % 3 − 1)
+    from the cell holding xs (cells of ``width`` m: the query is centred in that cell, a quarter
+    width wide, so it visits that cell only)."""
+    o = wp.vec3(float(cell // 9 - 1), float((cell // 3) % 3 - 1), float(cell % 3 - 1))
+    base = wp.vec3(wp.floor(xs[0] / width), wp.floor(xs[1] / width), wp.floor(xs[2] / width))
+    return wp.hash_grid_query(grid, (base + o + wp.vec3(0.5)) * width, 0.25 * width)
+
+
+@wp.kernel
+def build_neighbor_lists_tiled(
+    nl: NeighborList,
+    x: wp.array(dtype=wp.vec3),
+    bgrid: wp.uint64,
+    xb: wp.array(dtype=wp.vec3),
+    nb: int,
+    radius: float,
+    shifts: wp.array(dtype=wp.vec3),
+    peak: wp.array(dtype=wp.int32),
+):
+    """The lists of :func:`build_neighbor_lists`, one thread block per row: the lanes share out the
+    27 cells around the particle (times the image shifts), count their candidates, take their
+    offsets from a block-wide exclusive scan, and write them (a second walk of their cells), so a
+    row is filled in cell order whatever the block size (the CPU runs blocks of one lane). Launch
+    with ``wp.launch_tiled``; both grids must have cell width ``radius``."""
+    r, lane = wp.tid()
+    lanes = wp.block_dim()
+    i = wp.hash_grid_point_id(nl.grid, r)
+    xi = x[i]
+    cells = 27 * shifts.shape[0]
+    cf = int(0)
+    cb = int(0)
+    c = lane
+    while c < cells:
+        xs = xi + shifts[c // 27]
+        q = cell_query(nl.grid, xs, c % 27, radius)
+        j = int(0)
+        while wp.hash_grid_query_next(q, j):
+            if j != i:
+                if wp.length(xs - x[j]) < radius:
+                    cf += 1
+        if nb > 0:
+            qb = cell_query(bgrid, xs, c % 27, radius)
+            b = int(0)
+            while wp.hash_grid_query_next(qb, b):
+                if wp.length(xs - xb[b]) < radius:
+                    cb += 1
+        c += lanes
+    tf = wp.tile(cf)
+    tb = wp.tile(cb)
+    kf = wp.untile(wp.tile_scan_exclusive(tf))
+    kb = wp.untile(wp.tile_scan_exclusive(tb))
+    nf = wp.tile_sum(tf)[0]
+    nw = wp.tile_sum(tb)[0]
+    c = lane
+    while c < cells:
+        xs = xi + shifts[c // 27]
+        q = cell_query(nl.grid, xs, c % 27, radius)
+        j = int(0)
+        while wp.hash_grid_query_next(q, j):
+            if j != i:
+                if wp.length(xs - x[j]) < radius:
+                    if kf < nl.f_cap:
+                        nl.fluid[r * nl.f_row + kf * nl.f_slot] = j
+                    kf += 1
+        if nb > 0:
+            qb = cell_query(bgrid, xs, c % 27, radius)
+            b = int(0)
+            while wp.hash_grid_query_next(qb, b):
+                if wp.length(xs - xb[b]) < radius:
+                    if kb < nl.w_cap:
+                        nl.wall[r * nl.w_row + kb * nl.w_slot] = b
+                    kb += 1
+        c += lanes
+    if lane == 0:
+        nl.fluid_count[r] = wp.min(nf, nl.f_cap)
+        nl.wall_count[r] = wp.min(nw, nl.w_cap)
+        wp.atomic_max(peak, 0, nf)
+        wp.atomic_max(peak, 1, nw)
+
+
 @wp.kernel
 def neighbor_list_rows(grid: wp.uint64, particle: wp.array(dtype=wp.int32)):
     """particle[r] = the fluid particle whose neighbours are in row r of a NeighborList."""

@@ -517,11 +517,12 @@ def test_moving_wall_volumes_only_where_the_liquid_reaches(wp, monkeypatch):
 
 
 @pytest.mark.parametrize("periodic", [False, True])
-@pytest.mark.parametrize("slot_major", [False, True])
-def test_solver_neighbour_lists_equal_brute_force(wp, periodic, slot_major):
+@pytest.mark.parametrize("cuda_layout", [False, True])
+def test_solver_neighbour_lists_equal_brute_force(wp, periodic, cuda_layout):
     """The per-sub-step lists every fluid term reads hold exactly the fluid particles (self
     excluded) and the wall particles nearer than H, against float64 brute force (minimum image on
-    periodic axes), in the CPU's row-major and CUDA's slot-major layouts; and they grow."""
+    periodic axes), as the CPU builds them (a thread per row, row-major) and as CUDA does (a block
+    per row, cell by cell, slot-major; run here in blocks of one lane); and they grow."""
     from warpskin.sph import terms as T
     from warpskin.sph.neighbors import NeighborLists
 
@@ -542,7 +543,7 @@ def test_solver_neighbour_lists_equal_brute_force(wp, periodic, slot_major):
         box = box_mesh((-0.002, -0.002, -0.002), (0.062, 0.08, 0.042), spacing=dx)
         s = WCSPHSolver(FluidParams(dx=dx), x, boundaries=[MeshBoundary(box, spacing=dx)])
     p = s.params
-    lists = NeighborLists(s.fgrid, s.bgrid, s.n, p.H, period=L, slot_major=slot_major)
+    lists = NeighborLists(s.fgrid, s.bgrid, s.n, p.H, period=L, slot_major=cuda_layout, tiled=cuda_layout)
     s.nlists = lists
     T.neighbor_lists(wp, s)
     assert lists.overflow() is not None  # capacity 0 only counts

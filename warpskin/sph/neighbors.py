@@ -98,7 +98,7 @@ class NeighborLists:
     MIN_CAPACITY = 16
 
     def __init__(self, fgrid: NeighborGrid, bgrid: NeighborGrid, n: int, radius: float, *, period=None,
-                 capacity=None, slot_major: bool | None = None):
+                 capacity=None, slot_major: bool | None = None, tiled: bool | None = None):
         from ..device import init_warp
         from ..kernels import sph as K
 
@@ -112,6 +112,9 @@ class NeighborLists:
         self.peak = wp.zeros(2, dtype=wp.int32, device=self.device)
         #: slot-major rows (coalesced on CUDA, the default there) or row-major (the CPU default)
         self.slot_major = self.device.is_cuda if slot_major is None else bool(slot_major)
+        #: build with one thread block per row (``build_neighbor_lists_tiled``, the CUDA default:
+        #: a thread per row leaves a small liquid latency-bound) or one thread per row (the CPU's)
+        self.tiled = self.device.is_cuda if tiled is None else bool(tiled)
         self.fixed = capacity is not None
         if capacity is not None:
             cap = tuple(int(c) for c in capacity)
@@ -141,9 +144,12 @@ class NeighborLists:
     def build(self, x, xb, nb: int, shifts, block_dim: int = 256):
         """Fill the lists from the fluid grid (over x) and the wall grid (over xb, nb particles)."""
         self.lists.grid = self.fgrid.grid.id
-        self.wp.launch(self.K.build_neighbor_lists, dim=self.n, block_dim=block_dim,
-                       inputs=[self.lists, x, self.bgrid.grid.id, xb, int(nb), self.radius, shifts],
-                       outputs=[self.peak], device=self.device)
+        args = dict(inputs=[self.lists, x, self.bgrid.grid.id, xb, int(nb), self.radius, shifts], outputs=[self.peak],
+                    device=self.device)
+        if self.tiled:
+            self.wp.launch_tiled(self.K.build_neighbor_lists_tiled, dim=[self.n], block_dim=32, **args)
+        else:
+            self.wp.launch(self.K.build_neighbor_lists, dim=self.n, block_dim=block_dim, **args)
 
     def csr(self, which: str = "fluid"):
         """The last build's ``which`` ("fluid" or "wall") lists by particle index, as CSR NumPy arrays
