@@ -1,6 +1,6 @@
 """Per-kernel GPU time of the 5213-particle bolus sub-step (plain launches, CUDA event timing).
 
-    python docs/experiments/sph_profile.py [cuda:0] [sim_seconds]
+    python docs/experiments/sph_profile.py [cuda:0] [sim_seconds] [wcsph|dfsph]
 
 Builds the bolus of ``warpskin bench sph --cases bolus`` without graphs, times every kernel of
 ``sim_seconds`` (default 0.005 s) with ``wp.timing_begin(cuda_filter=wp.TIMING_KERNEL)``, and prints
@@ -19,8 +19,9 @@ from warpskin.benchmarks.sph import bolus_solver
 def main():
     device = sys.argv[1] if len(sys.argv) > 1 else "cuda:0"
     sim = float(sys.argv[2]) if len(sys.argv) > 2 else 0.005
+    solver = sys.argv[3] if len(sys.argv) > 3 else "wcsph"
     wp.init()
-    s = bolus_solver(device, use_graph=False)
+    s = bolus_solver(device, solver, use_graph=False)
     s.advance(0.005)
     wp.synchronize_device(device)
     wp.timing_begin(cuda_filter=wp.TIMING_KERNEL)
@@ -40,7 +41,7 @@ def main():
           f" kernels {gpu/n*1e3:.1f} us/sub-step")
     for name, ms in sorted(tot.items(), key=lambda kv: -kv[1]):
         print(f"  {ms/n*1e3:9.2f} us  {cnt[name]/n:5.2f}x  {name}")
-    g = bolus_solver(device, use_graph=True)
+    g = bolus_solver(device, solver, use_graph=True)
     g.advance(0.005)
     g.advance(0.005)
     wp.synchronize_device(device)
