@@ -288,6 +288,24 @@ def build_neighbor_lists_tiled(
 
 
 @wp.kernel
+def max_displacement(x: wp.array(dtype=wp.vec3), x_ref: wp.array(dtype=wp.vec3), slot: int,
+                     out: wp.array(dtype=float)):
+    """out[slot] = max(out[slot], |x_i − x_ref_i|) (m): how far points moved since the lists were built."""
+    i = wp.tid()
+    wp.atomic_max(out, slot, wp.length(x[i] - x_ref[i]))
+
+
+@wp.kernel
+def lists_stale(moved: wp.array(dtype=float), skin: float, rebuild: wp.array(dtype=wp.int32)):
+    """rebuild[0] = 1 (kept if already set) once lists built with radius H + skin can miss a pair
+    nearer than H: a fluid pair can close by 2·max fluid move, a fluid–wall pair by max fluid move
+    + max wall move (moved[0], moved[1], m). Launched with dim 1."""
+    a = moved[0]
+    if a + wp.max(a, moved[1]) >= skin:
+        rebuild[0] = 1
+
+
+@wp.kernel
 def neighbor_list_rows(grid: wp.uint64, particle: wp.array(dtype=wp.int32)):
     """particle[r] = the fluid particle whose neighbours are in row r of a NeighborList."""
     r = wp.tid()

@@ -543,7 +543,9 @@ def test_solver_neighbour_lists_equal_brute_force(wp, periodic, cuda_layout):
         box = box_mesh((-0.002, -0.002, -0.002), (0.062, 0.08, 0.042), spacing=dx)
         s = WCSPHSolver(FluidParams(dx=dx), x, boundaries=[MeshBoundary(box, spacing=dx)])
     p = s.params
-    lists = NeighborLists(s.fgrid, s.bgrid, s.n, p.H, period=L, slot_major=cuda_layout, tiled=cuda_layout)
+    R = s.nlists.radius  # H (1 + skin), the grids' cell width
+    assert R == pytest.approx(1.1 * p.H)
+    lists = NeighborLists(s.fgrid, s.bgrid, s.n, R, period=L, slot_major=cuda_layout, tiled=cuda_layout)
     s.nlists = lists
     T.neighbor_lists(wp, s)
     assert lists.overflow() is not None  # capacity 0 only counts
@@ -559,8 +561,8 @@ def test_solver_neighbour_lists_equal_brute_force(wp, periodic, cuda_layout):
         offsets, ids = lists.csr(which)
         for i in range(s.n):
             got = ids[offsets[i]:offsets[i + 1]].tolist()
-            want = set(np.nonzero(r[i] < p.H)[0].tolist()) - ({i} if which == "fluid" else set())
-            ambiguous = set(np.nonzero(np.abs(r[i] - p.H) < 1e-6)[0].tolist())
+            want = set(np.nonzero(r[i] < R)[0].tolist()) - ({i} if which == "fluid" else set())
+            ambiguous = set(np.nonzero(np.abs(r[i] - R) < 1e-6)[0].tolist())
             assert len(got) == len(set(got)), f"duplicate {which} neighbour of particle {i}"
             assert set(got) - ambiguous == want - ambiguous, f"{which} neighbours of particle {i}"
             pairs += len(want)
@@ -572,7 +574,7 @@ def test_solver_neighbour_lists_equal_brute_force(wp, periodic, cuda_layout):
     lists.reset_peaks()
     T.neighbor_lists(wp, s)
     offsets, ids = lists.csr("fluid")
-    assert sum(len(set(ids[offsets[i]:offsets[i + 1]])) for i in range(s.n)) == (rf < p.H).sum() - s.n
+    assert sum(len(set(ids[offsets[i]:offsets[i + 1]])) for i in range(s.n)) == (rf < R).sum() - s.n
 
 
 def test_neighbour_list_overflow_is_an_error(wp):
@@ -588,3 +590,42 @@ def test_neighbour_list_overflow_is_an_error(wp):
         WCSPHSolver(FluidParams(dx=dx), x, max_neighbors=(10,))
     s = WCSPHSolver(FluidParams(dx=dx), x, max_neighbors=(40, 1))
     assert s.nlists.capacity == (40, 1)
+
+
+def test_skinned_lists_cover_every_pair_within_H_while_walls_move(wp):
+    """Lists of radius H (1 + skin) are rebuilt only when a pair could have come within H: while a
+    box squeezes the liquid they are rebuilt far less often than every sub-step, yet at the start of
+    every outer step they hold every fluid and wall pair nearer than H (float64 brute force), and
+    the motion equals rebuilding every sub-step up to float rounding."""
+    from warpskin.sph import terms as T
+
+    dx = 0.005
+    lo, hi = np.array([0.0, 0.0, 0.0]), np.array([0.05, 0.04, 0.03])
+    box = box_mesh(lo, hi, spacing=dx, name="mouth")
+    x0 = seed_box(lo + 0.5 * dx, np.array([hi[0], 0.45 * hi[1], hi[2]]) - 0.5 * dx, dx)
+    p = FluidParams(dx=dx, viscosity=0.05, max_speed=0.5, gravity=(0, -9.81, 0))
+    runs = {}
+    for skin in (0.0, 0.1):
+        wall = MeshBoundary(box, spacing=dx)
+        s = WCSPHSolver(p, x0, boundaries=[wall], neighbor_skin=skin)
+        for f in range(3):
+            target = box.points.copy()
+            target[:, 1] *= 1.0 - 0.1 * (f + 1)
+            wall.set_target(target)
+            s.advance(0.01)
+            s.advance(0.01)  # walls at rest: only the liquid's moves are tested
+            if skin > 0:
+                T.refresh_neighbor_lists(wp, s, False)
+                xf, xb = s.positions(), s.xb.numpy()[: s.nb].astype(np.float64)
+                for which, r in (("fluid", brute_pairs(xf, xf, p.H)), ("wall", brute_pairs(xf, xb, p.H))):
+                    offsets, ids = s.nlists.csr(which)
+                    for i in range(s.n):
+                        want = set(np.nonzero(r[i] < p.H * (1 - 1e-6))[0].tolist()) - ({i} if which == "fluid" else set())
+                        assert want <= set(ids[offsets[i]:offsets[i + 1]].tolist()), f"{which} pair of {i} missing"
+        runs[skin] = (s.positions(), s.neighbor_list_builds, s.step_count)
+    (x_every, b_every, n_every), (x_skin, b_skin, n_skin) = runs[0.0], runs[0.1]
+    assert b_every == n_every + 2  # the seeded state (a count, then the sized lists), then every sub-step
+    assert b_skin < 0.5 * n_skin
+    print("sub-steps %d, list builds %d (skin 0.1 H) vs %d, max position difference %.2e m"
+          % (n_skin, b_skin, b_every, np.abs(x_skin - x_every).max()))
+    np.testing.assert_allclose(x_skin, x_every, rtol=0, atol=1e-6)

@@ -24,12 +24,15 @@ from .wcsph import WCSPHSolver
 
 
 class DFSPHSolver(WCSPHSolver):
-    """DFSPH liquid. Arguments as :class:`WCSPHSolver`, plus density_tolerance (mean relative
-    density error, default 5e-4 = 0.05 %), divergence_tolerance (default 1e-3) and max_iterations
-    per projection (default 100)."""
+    """DFSPH liquid. Arguments as :class:`WCSPHSolver` (but neighbor_skin defaults to 0), plus
+    density_tolerance (mean relative density error, default 5e-4 = 0.05 %), divergence_tolerance
+    (default 1e-3) and max_iterations per projection (default 100)."""
 
     def __init__(self, params, positions, *, density_tolerance: float = 5e-4, divergence_tolerance: float = 1e-3,
                  max_iterations: int = 100, **kwargs):
+        # a DFSPH step moves particles up to 0.2 dx = 0.1 H (its CFL limit), so skinned lists would
+        # be rebuilt every sub-step anyway and only lengthen every loop: no skin by default
+        kwargs.setdefault("neighbor_skin", 0.0)
         if not (0 < density_tolerance < 0.1 and 0 < divergence_tolerance < 0.1):
             raise InputError("DFSPHSolver: tolerances must be in (0, 0.1)")
         if max_iterations < 2:
@@ -98,7 +101,7 @@ class DFSPHSolver(WCSPHSolver):
         g = wp.vec3(*self.gravity)
         two_way = [b for b in self.boundaries if b.two_way]
         for k in range(n):
-            T.neighbor_lists(wp, self)
+            T.refresh_neighbor_lists(wp, self, any(moving))
             T.density(wp, self, p)
             T.dfsph_alpha(wp, self, p)
             self._project(1, self.divergence_tolerance, 0)

@@ -108,6 +108,9 @@ class NeighborLists:
         self.device = fgrid.device
         self.n = int(n)
         self.radius = float(radius)
+        if not (fgrid.radius == self.radius == bgrid.radius):
+            raise InputError(f"NeighborLists: both grids need cell width = the list radius {radius} m "
+                             f"(got {fgrid.radius}, {bgrid.radius})")
         self.period = wp.vec3(*(np.zeros(3) if period is None else np.asarray(period, dtype=np.float64)))
         self.peak = wp.zeros(2, dtype=wp.int32, device=self.device)
         #: slot-major rows (coalesced on CUDA, the default there) or row-major (the CPU default)

@@ -51,9 +51,28 @@ def boundary_volumes(wp, s, p, only_near_fluid: bool = False):
 
 def neighbor_lists(wp, s):
     """Re-bin the fluid and fill the neighbour lists (the wall grid must be built on the walls'
-    current positions)."""
+    current positions); remember the positions they were built at."""
     s.fgrid.build()
     s.nlists.build(s.x, s.xb, s.nb, s.shifts, block_dim=block_dim(s.n))
+    wp.copy(s.x_built, s.x)
+    if s.nb:
+        wp.copy(s.xb_built, s.xb)
+    s.rebuild_lists.zero_()
+    _launch(wp, K.next_substep, 1, inputs=[s.list_builds], device=s.device)  # a counter, for diagnostics
+
+
+def refresh_neighbor_lists(wp, s, walls_move: bool):
+    """Rebuild the lists only when they may miss a pair (capturable: the test runs on the device and
+    the rebuild is a conditional graph node). With no skin, every call rebuilds."""
+    if s.neighbor_skin <= 0.0:
+        neighbor_lists(wp, s)
+        return
+    s.moved.zero_()
+    _launch(wp, K.max_displacement, s.n, inputs=[s.x, s.x_built, 0], outputs=[s.moved], device=s.device)
+    if walls_move and s.nb:
+        _launch(wp, K.max_displacement, s.nb, inputs=[s.xb, s.xb_built, 1], outputs=[s.moved], device=s.device)
+    _launch(wp, K.lists_stale, 1, inputs=[s.moved, s.neighbor_skin], outputs=[s.rebuild_lists], device=s.device)
+    wp.capture_if(s.rebuild_lists, on_true=lambda: neighbor_lists(wp, s))
 
 
 def density(wp, s, p):

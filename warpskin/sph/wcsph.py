@@ -51,13 +51,17 @@ class WCSPHSolver:
     sub-steps in a CUDA graph (default: on CUDA devices). max_neighbors: fixed (fluid, wall)
     neighbour-list capacities per particle (default: sized from the seeded state with head-room
     and grown between outer steps; see :class:`~warpskin.sph.neighbors.NeighborLists`).
+    neighbor_skin: the lists hold the neighbours within H·(1 + neighbor_skin) and are rebuilt only
+    when the particles or walls have moved far enough to bring an unlisted pair within H (tested
+    on the device every sub-step); 0 rebuilds them every sub-step. Results do not depend on it
+    beyond float rounding: pairs beyond H contribute exactly zero.
 
     Raises InputError for non-finite positions, or particles outside a closed container boundary or
     inside a closed obstacle (listing the first offender).
     """
 
     def __init__(self, params: FluidParams, positions, *, boundaries=(), velocities=None, device="cpu",
-                 period=None, domain_lo=None, use_graph=None, max_neighbors=None):
+                 period=None, domain_lo=None, use_graph=None, max_neighbors=None, neighbor_skin: float = 0.1):
         from ..device import init_warp, resolve_device
 
         self.wp = wp = init_warp()
@@ -109,9 +113,19 @@ class WCSPHSolver:
         self.fb = wp.zeros(max(1, self.nb), dtype=wp.vec3, device=dev)
         #: 1 for the boundary particles within H of the liquid (volumes of the others are not updated mid-step)
         self.near_fluid = wp.zeros(max(1, self.nb), dtype=wp.int32, device=dev)
-        self.fgrid = NeighborGrid(self.x, params.H, period=period, device=dev)
-        self.bgrid = NeighborGrid(self.xb, params.H, period=period, device=dev)
-        self.nlists = NeighborLists(self.fgrid, self.bgrid, self.n, params.H, period=period, capacity=max_neighbors)
+        if not (0.0 <= neighbor_skin <= 1.0):
+            raise InputError(f"WCSPHSolver: neighbor_skin must be in [0, 1] (a fraction of H), got {neighbor_skin!r}")
+        #: list radius H (1 + skin) (m) beyond H; both grids use it as their cell width
+        self.neighbor_skin = float(neighbor_skin) * params.H
+        reach = params.H + self.neighbor_skin
+        self.fgrid = NeighborGrid(self.x, reach, period=period, device=dev)
+        self.bgrid = NeighborGrid(self.xb, reach, period=period, device=dev)
+        self.nlists = NeighborLists(self.fgrid, self.bgrid, self.n, reach, period=period, capacity=max_neighbors)
+        self.x_built = wp.zeros(self.n, dtype=wp.vec3, device=dev)
+        self.xb_built = wp.zeros(max(1, self.nb), dtype=wp.vec3, device=dev)
+        self.moved = wp.zeros(2, dtype=float, device=dev)
+        self.rebuild_lists = wp.ones(1, dtype=wp.int32, device=dev)
+        self.list_builds = wp.zeros(1, dtype=wp.int32, device=dev)
         for b in self.boundaries:
             T.update_boundary_particles(wp, b, self.xb, self.vb)
         self._boundary_volumes()
@@ -283,7 +297,7 @@ class WCSPHSolver:
         g = wp.vec3(*self.gravity)
         two_way = [b for b in self.boundaries if b.two_way]
         for k in range(n):
-            T.neighbor_lists(wp, self)
+            T.refresh_neighbor_lists(wp, self, any(moving))
             T.density(wp, self, p)
             T.pressure(wp, self, p)
             T.pressure_viscous_acceleration(wp, self, p)
@@ -332,6 +346,8 @@ class WCSPHSolver:
             b.guard_hits = int(b.d_hits.numpy()[0])
         if any(moving):
             self._boundary_volumes()  # every wall particle's volume at the walls' new rest
+            # the next sub-steps test only the liquid's moves if the walls stay: start them from fresh lists
+            self.rebuild_lists.fill_(1)
         self.time += duration
         self.step_count += n
         self.last_substeps = n
@@ -345,6 +361,7 @@ class WCSPHSolver:
         self._check_lists(f"in the sub-steps before step {self.step_count} (t = {self.time:.6g} s)")
         if self.nlists.grow_if_needed(self._wall_crowding() if any(moving) else 0):
             self._graphs.clear()  # the captured launches hold the old lists
+            self.rebuild_lists.fill_(1)
 
     def _wall_crowding(self) -> int:
         """The most boundary particles within H of any boundary particle (the wall grid must be
@@ -362,6 +379,11 @@ class WCSPHSolver:
                 f"than these counts, or check the time step and speed of sound")
 
     # ----- results --------------------------------------------------------------------------------
+    @property
+    def neighbor_list_builds(self) -> int:
+        """How many times the neighbour lists were built so far (host read; compare with step_count)."""
+        return int(self.list_builds.numpy()[0])
+
     def positions(self) -> np.ndarray:
         """(n, 3) float64 positions (m)."""
         return self.x.numpy().astype(np.float64)
@@ -386,6 +408,7 @@ class WCSPHSolver:
         out = self.wp.zeros(len(pts), dtype=float, device=self.device)
         self.fgrid.build()
         T.probe_pressures(self.wp, self, self.params, probes, out)
+        self.rebuild_lists.fill_(1)  # the lists' rows follow the grid's order: rebuild before the next sub-step
         return out.numpy().astype(np.float64)
 
     def count_leaks(self, boundary: MeshBoundary | None = None) -> int:
