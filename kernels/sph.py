@@ -745,6 +745,30 @@ def count_outside(
 
 
 @wp.kernel
+def recapture_particles(
+    mesh: wp.uint64,
+    keep_inside: int,
+    margin: float,
+    outside: wp.array(dtype=wp.int32),
+    x: wp.array(dtype=wp.vec3),
+    v: wp.array(dtype=wp.vec3),
+):
+    """Particles flagged in ``outside`` (by :func:`count_outside`) go to ``margin`` (m) on the fluid
+    side of their closest mesh point, with the wall's velocity there."""
+    i = wp.tid()
+    if outside[i] == 0:
+        return
+    q = wp.mesh_query_point_no_sign(mesh, x[i], 1.0e6)
+    if q.result:
+        cp = wp.mesh_eval_position(mesh, q.face, q.u, q.v)
+        n = wp.mesh_eval_face_normal(mesh, q.face)
+        if keep_inside == 0:
+            n = -n
+        x[i] = cp - n * margin
+        v[i] = wp.mesh_eval_velocity(mesh, q.face, q.u, q.v)
+
+
+@wp.kernel
 def signed_distance(mesh: wp.uint64, x: wp.array(dtype=wp.vec3), max_dist: float, out: wp.array(dtype=float)):
     """out[i] = signed distance (m) of x[i] to the closed mesh, < 0 inside; +max_dist if none is nearer."""
     i = wp.tid()

@@ -69,6 +69,7 @@ class Swallow(Scene):
         "contact": True,         # tongue–maxilla (palate) contact; the tongue solver then refactors every step
         "contact_margin": 4.0e-3,   # contact detection distance (m): the tongue tip moves up to 7 mm per step
         "contact_spacing": 2.0e-3,  # largest spacing of the maxilla's contact points (m)
+        "recapture": True,       # put particles that escaped the lumen (winding number) back inside, counted
     }
     duration = 1.0   # the probe's length
     dt = 0.005       # solid step (s); the liquid sub-steps inside it
@@ -149,7 +150,8 @@ class Swallow(Scene):
         self.solver.update_skin_points(self.state)
         self.control = self.model.control()
 
-        walls = [MeshBoundary(box, spacing=dx, two_way=bool(p["two_way"]), name="lumen")]
+        walls = [MeshBoundary(box, spacing=dx, two_way=bool(p["two_way"]), recapture=bool(p["recapture"]),
+                              name="lumen")]
         if keep_out:
             walls.append(MeshBoundary(lumen.epiglottis, spacing=dx, container=False, name="epiglottis"))
         params = FluidParams(dx=dx, viscosity=self.viscosity, max_speed=float(p["max_speed"]), gravity=g)
@@ -220,6 +222,7 @@ class Swallow(Scene):
             "bolus volume (mL)": round(vol * 1e6, 4),
             "requested volume (mL)": float(self.p["volume_ml"]),
             "leaks": f.count_leaks(),
+            "recaptured": self.walls["lumen"].recaptured,  # particles put back into the lumen over the run
             "bolus centroid x start, end (mm)": [round(float(1e3 * self.x_start[:, 0].mean()), 3),
                                                  round(float(1e3 * x[:, 0].mean()), 3)],
             "max particle speed (m/s)": round(self.max_speed, 5),

@@ -629,3 +629,35 @@ def test_skinned_lists_cover_every_pair_within_H_while_walls_move(wp):
     print("sub-steps %d, list builds %d (skin 0.1 H) vs %d, max position difference %.2e m"
           % (n_skin, b_skin, b_every, np.abs(x_skin - x_every).max()))
     np.testing.assert_allclose(x_skin, x_every, rtol=0, atol=1e-6)
+
+
+def test_recapture_puts_escaped_particles_back_inside(wp):
+    """A particle far outside a closed container (beyond the guard's reach) stays out and counts as
+    a leak; with recapture=True it is put back guard_margin inside at its closest point (the mesh's
+    own signed distance) at the end of the outer step, counted in ``recaptured``."""
+    from warpskin.sph import signed_distances
+
+    dx = 0.004
+    sphere = sphere_mesh((0.0, 0.0, 0.0), 0.02, subdivisions=3)
+    x0 = seed_mesh(sphere, dx)
+    p = FluidParams(dx=dx, viscosity=1e-3, max_speed=0.5)
+    escaped = np.array([0.0, 0.0, 0.02 + 5 * dx])
+    for recapture in (False, True):
+        wall = MeshBoundary(sphere, spacing=dx, recapture=recapture)
+        s = WCSPHSolver(p, x0, boundaries=[wall])
+        x = s.positions()
+        x[7] = escaped
+        s.x.assign(x.astype(np.float32))
+        s.advance(0.002)
+        d = signed_distances(sphere, s.positions())
+        if not recapture:
+            assert s.count_leaks() == 1 and s.leaked[7] and d[7] > 4 * dx
+            assert wall.recaptured == 0
+        else:
+            assert wall.recaptured == 1 and s.count_leaks() == 0
+            # margin along the closest face's normal: at most the margin deep (less near a vertex)
+            assert -0.25 * dx * (1 + 1e-3) < d[7] < -0.2 * dx
+            np.testing.assert_allclose(s.velocities()[7], 0.0)
+            assert (d < 0).all()
+    with pytest.raises(MeshError):
+        MeshBoundary(plates_mesh(0.06, 0.05, 0.06, 0.01), spacing=0.01, require_closed=False, guard=False, recapture=True)

@@ -142,7 +142,7 @@ def test_swallow_runs_keeps_liquid_in_moving_skin_and_writes_usd(wp, airway_data
             sc.time = k * dt
             sc.record(rec, sc.time)
     s = sc.summary()
-    assert s["leaks"] == 0
+    assert s["leaks"] == 0 and s["recaptured"] == 0  # kept by the walls and guard, not put back
     x = f.positions()
     assert np.isfinite(x).all() and np.isfinite(f.velocities()).all()
     # the fan-capped lumen of the deformed skin still holds every particle (winding number, not Warp's)

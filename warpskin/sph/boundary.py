@@ -24,12 +24,18 @@ class MeshBoundary:
     no_slip: the guard gives corrected particles the wall velocity (else it removes only the normal
     relative velocity). guard: run the position guard. guard_margin: distance (m) the guard keeps
     particles from the wall (default: a quarter of the fluid dx). two_way: accumulate fluid forces on
-    the mesh vertices (see :meth:`WCSPHSolver.wall_vertex_forces`).
+    the mesh vertices (see :meth:`WCSPHSolver.wall_vertex_forces`). recapture (closed meshes): at
+    the end of every outer step, particles on the wrong side by the generalised winding number (ones
+    the guard missed: e.g. through a self-intersecting fold of a skinned wall, after which the
+    local guard no longer sees them) are put back ``guard_margin`` inside at the closest point and
+    stopped; ``recaptured`` counts them over the run and :meth:`WCSPHSolver.count_leaks` counts what
+    is still outside after that. Off by default: it moves particles, so a run that needs it should
+    report it.
     """
 
     def __init__(self, mesh: TriMesh, *, spacing: float, container: bool = True, no_slip: bool = True,
                  guard: bool = True, guard_margin: float | None = None, require_closed: bool = True,
-                 two_way: bool = False, name: str | None = None):
+                 two_way: bool = False, recapture: bool = False, name: str | None = None):
         if not isinstance(mesh, TriMesh):
             raise InputError(f"MeshBoundary needs a TriMesh (got {type(mesh).__name__})")
         self.name = name or mesh.name
@@ -45,6 +51,11 @@ class MeshBoundary:
         self.guard = bool(guard)
         self.guard_margin = guard_margin
         self.two_way = bool(two_way)
+        if recapture and not self.closed:
+            mesh.require_closed(f"recapturing escaped particles for SPH boundary {self.name!r}")
+        self.recapture = bool(recapture)
+        #: particles put back by the recapture, over the run
+        self.recaptured = 0
         self.spacing = float(spacing)
         self.face, self.bary = sample_surface(mesh, spacing)
         self._target = None

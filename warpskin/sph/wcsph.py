@@ -344,6 +344,8 @@ class WCSPHSolver:
                 # unless a new target is set)
                 T.update_boundary_particles(wp, b, self.xb, self.vb)
             b.guard_hits = int(b.d_hits.numpy()[0])
+            if b.recapture:
+                self._recapture(b)
         if any(moving):
             self._boundary_volumes()  # every wall particle's volume at the walls' new rest
             # the next sub-steps test only the liquid's moves if the walls stay: start them from fresh lists
@@ -361,6 +363,23 @@ class WCSPHSolver:
         self._check_lists(f"in the sub-steps before step {self.step_count} (t = {self.time:.6g} s)")
         if self.nlists.grow_if_needed(self._wall_crowding() if any(moving) else 0):
             self._graphs.clear()  # the captured launches hold the old lists
+            self.rebuild_lists.fill_(1)
+
+    def _recapture(self, b):
+        """Put particles on the wrong side of closed boundary b (winding number) back inside it."""
+        from ..kernels import sph as K
+
+        wp = self.wp
+        out = wp.zeros(self.n, dtype=wp.int32, device=self.device)
+        cnt = wp.zeros(1, dtype=wp.int32, device=self.device)
+        wp.launch(K.count_outside, dim=self.n, inputs=[b.wmesh.id, int(b.container), 1.0e6, self.x],
+                  outputs=[out, cnt], device=self.device)
+        c = int(cnt.numpy()[0])
+        if c:
+            m = b.guard_margin if b.guard_margin is not None else 0.25 * self.params.dx
+            wp.launch(K.recapture_particles, dim=self.n, inputs=[b.wmesh.id, int(b.container), m, out],
+                      outputs=[self.x, self.v], device=self.device)
+            b.recaptured += c
             self.rebuild_lists.fill_(1)
 
     def _wall_crowding(self) -> int:
