@@ -323,8 +323,10 @@ class WCSPHSolver:
         for b in self.boundaries:
             if b.guard:
                 m = b.guard_margin if b.guard_margin is not None else 0.25 * p.dx
-                # a particle moves < cfl·h per sub-step: only those within m + h of a wall can need the guard
-                T.guard(wp, self, b, m, m + p.h)
+                # a particle and a wall close in on each other by < 0.5 h per sub-step (WCSPH: dt (U_f + U_w)
+                # ≤ 0.25 h·2U/(c0 + U); DFSPH: ≤ 0.2 dx·2U/U = 0.4 h), and each sub-step starts with every
+                # particle ≥ m inside: only those within m + 0.5 h of a wall can need the guard
+                T.guard(wp, self, b, m, m + 0.5 * p.h)
         if any(moving):
             # after the guard, at the positions the next sub-step starts from: the volumes of the wall
             # particles within H of the liquid (all others are read by no term; all at the end, _finish)
