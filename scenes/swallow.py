@@ -222,7 +222,10 @@ class Swallow(Scene):
             "bolus volume (mL)": round(vol * 1e6, 4),
             "requested volume (mL)": float(self.p["volume_ml"]),
             "leaks": f.count_leaks(),
-            "recaptured": self.walls["lumen"].recaptured,  # particles put back into the lumen over the run
+            # put back into the lumen over the run: recaptures, and how many particles they were
+            "recaptured": self.walls["lumen"].recaptured,
+            "recaptured particles": int(np.sum(self.walls["lumen"].recaptured_particles))
+            if self.walls["lumen"].recaptured_particles is not None else 0,
             "bolus centroid x start, end (mm)": [round(float(1e3 * self.x_start[:, 0].mean()), 3),
                                                  round(float(1e3 * x[:, 0].mean()), 3)],
             "max particle speed (m/s)": round(self.max_speed, 5),

@@ -652,9 +652,10 @@ def test_recapture_puts_escaped_particles_back_inside(wp):
         d = signed_distances(sphere, s.positions())
         if not recapture:
             assert s.count_leaks() == 1 and s.leaked[7] and d[7] > 4 * dx
-            assert wall.recaptured == 0
+            assert wall.recaptured == 0 and wall.recaptured_particles is None
         else:
             assert wall.recaptured == 1 and s.count_leaks() == 0
+            assert np.nonzero(wall.recaptured_particles)[0].tolist() == [7]
             # margin along the closest face's normal: at most the margin deep (less near a vertex)
             assert -0.25 * dx * (1 + 1e-3) < d[7] < -0.2 * dx
             np.testing.assert_allclose(s.velocities()[7], 0.0)

@@ -27,9 +27,10 @@ class MeshBoundary:
     the mesh vertices (see :meth:`WCSPHSolver.wall_vertex_forces`). recapture (closed meshes): at
     the end of every outer step, particles on the wrong side by the generalised winding number (ones
     the guard missed: e.g. through a self-intersecting fold of a skinned wall, after which the
-    local guard no longer sees them) are put back ``guard_margin`` inside at the closest point and
-    stopped; ``recaptured`` counts them over the run and :meth:`WCSPHSolver.count_leaks` counts what
-    is still outside after that. Off by default: it moves particles, so a run that needs it should
+    local guard no longer sees them) are put back ``guard_margin`` inside at the closest point with
+    the wall's velocity; ``recaptured`` counts the recaptures over the run,
+    ``recaptured_particles`` flags who, and :meth:`WCSPHSolver.count_leaks` counts what is still
+    outside after that. Off by default: it moves particles, so a run that needs it should
     report it.
     """
 
@@ -54,8 +55,10 @@ class MeshBoundary:
         if recapture and not self.closed:
             mesh.require_closed(f"recapturing escaped particles for SPH boundary {self.name!r}")
         self.recapture = bool(recapture)
-        #: particles put back by the recapture, over the run
+        #: recaptures over the run (a particle put back twice counts twice), and which particles
+        #: ((n,) bool, None until the first) were ever put back
         self.recaptured = 0
+        self.recaptured_particles = None
         self.spacing = float(spacing)
         self.face, self.bary = sample_surface(mesh, spacing)
         self._target = None

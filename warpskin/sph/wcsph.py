@@ -382,6 +382,8 @@ class WCSPHSolver:
             wp.launch(K.recapture_particles, dim=self.n, inputs=[b.wmesh.id, int(b.container), m, out],
                       outputs=[self.x, self.v], device=self.device)
             b.recaptured += c
+            flags = out.numpy().astype(bool)
+            b.recaptured_particles = flags if b.recaptured_particles is None else (b.recaptured_particles | flags)
             self.rebuild_lists.fill_(1)
 
     def _wall_crowding(self) -> int:
