@@ -387,8 +387,8 @@ class WCSPHSolver:
             self.rebuild_lists.fill_(1)
 
     def _wall_crowding(self) -> int:
-        """The most boundary particles within H of any boundary particle (the wall grid must be
-        built on their current positions); 0 without walls."""
+        """The most boundary particles within the list radius H (1 + skin) of any boundary particle
+        (the wall grid must be built on their current positions); 0 without walls."""
         if self.nb == 0:
             return 0
         return int(self.bgrid.counts(self.xb).numpy()[: self.nb].max())
