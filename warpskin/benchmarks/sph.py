@@ -165,6 +165,7 @@ def _bolus(wp, device, sim_time, sync, solver="wcsph"):
     frame = 1.0 / 200.0 if device.is_cuda else sim_time
     s.advance(frame)  # warm-up (and graph capture on CUDA)
     sync()
+    builds, steps = s.neighbor_list_builds, s.step_count
     t0 = time.perf_counter()
     t = 0.0
     while t < sim_time - 1e-12:
@@ -173,7 +174,8 @@ def _bolus(wp, device, sim_time, sync, solver="wcsph"):
     sync()
     wall = time.perf_counter() - t0
     return {"case": "bolus" if solver == "wcsph" else "bolus_dfsph", "n": s.n, "boundary": s.nb, "dx_mm": BOLUS_DX * 1e3, "substeps": s.last_substeps,
-            "sim_s": t, "wall_s": wall, "wall_s_per_sim_s": wall / t, "leaks": s.count_leaks(), "graph": s.use_graph}
+            "sim_s": t, "wall_s": wall, "wall_s_per_sim_s": wall / t, "leaks": s.count_leaks(), "graph": s.use_graph,
+            "list_builds": s.neighbor_list_builds - builds, "timed_substeps": s.step_count - steps}
 
 
 def main(args) -> int:
