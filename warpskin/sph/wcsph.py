@@ -324,9 +324,10 @@ class WCSPHSolver:
             if b.guard:
                 m = b.guard_margin if b.guard_margin is not None else 0.25 * p.dx
                 # a particle and a wall close in on each other by < 0.5 h per sub-step (WCSPH: dt (U_f + U_w)
-                # ≤ 0.25 h·2U/(c0 + U); DFSPH: ≤ 0.2 dx·2U/U = 0.4 h), and each sub-step starts with every
-                # particle ≥ m inside: only those within m + 0.5 h of a wall can need the guard
-                T.guard(wp, self, b, m, m + 0.5 * p.h)
+                # ≤ 0.25 h·2U/(c0 + U); DFSPH: ≤ 0.2 dx·2U/U = 0.4 h), so m + 0.5 h would do for a clean
+                # wall; the folded airway skin is not one (0.4 s of the 3 mm swallow: 33 recaptures with
+                # m + 0.5 h, 27 with m + h), so the guard keeps twice that reach
+                T.guard(wp, self, b, m, m + p.h)
         if any(moving):
             # after the guard, at the positions the next sub-step starts from: the volumes of the wall
             # particles within H of the liquid (all others are read by no term; all at the end, _finish)
