@@ -162,6 +162,56 @@ def wall_neighbor(nl: NeighborList, r: int, k: int):
     return nl.wall[r * nl.w_row + k * nl.w_slot]
 
 
+@wp.func
+def list_candidates(
+    nl: NeighborList,
+    grid: wp.uint64,
+    centre: wp.vec3,
+    reach: float,
+    xs: wp.vec3,
+    points: wp.array(dtype=wp.vec3),
+    skip: int,
+    radius: float,
+    r: int,
+    k: int,
+    write: int,
+    wall: int,
+):
+    """Walk the grid cells of a query (centre, reach) and count the points nearer than ``radius``
+    to xs (m), leaving out index ``skip``; with write = 1, store them in row r of the wall (wall = 1)
+    or fluid list from slot k on (slots past the capacity are only counted). Returns k + the count."""
+    q = wp.hash_grid_query(grid, centre, reach)
+    j = int(0)
+    while wp.hash_grid_query_next(q, j):
+        if j != skip:
+            if wp.length(xs - points[j]) < radius:
+                if write != 0:
+                    if wall != 0:
+                        if k < nl.w_cap:
+                            nl.wall[r * nl.w_row + k * nl.w_slot] = j
+                    elif k < nl.f_cap:
+                        nl.fluid[r * nl.f_row + k * nl.f_slot] = j
+                k += 1
+    return k
+
+
+@wp.func
+def cell_centre(xs: wp.vec3, cell: int, width: float):
+    """Centre (m) of the grid cell at offset (cell // 9 − 1, cell // 3 % 3 − 1, cell % 3 − 1) from the
+    cell of ``width`` m holding xs; a query there of reach width/4 visits that cell only."""
+    o = wp.vec3(float(cell // 9 - 1), float((cell // 3) % 3 - 1), float(cell % 3 - 1))
+    base = wp.vec3(wp.floor(xs[0] / width), wp.floor(xs[1] / width), wp.floor(xs[2] / width))
+    return (base + o + wp.vec3(0.5)) * width
+
+
+@wp.func
+def store_counts(nl: NeighborList, r: int, nf: int, nw: int, peak: wp.array(dtype=wp.int32)):
+    nl.fluid_count[r] = wp.min(nf, nl.f_cap)
+    nl.wall_count[r] = wp.min(nw, nl.w_cap)
+    wp.atomic_max(peak, 0, nf)
+    wp.atomic_max(peak, 1, nw)
+
+
 @wp.kernel
 def build_neighbor_lists(
     nl: NeighborList,
@@ -174,45 +224,19 @@ def build_neighbor_lists(
     peak: wp.array(dtype=wp.int32),
 ):
     """Row r: the fluid particles j ≠ i and the boundary particles b with |x_i + s − x_j| < radius
-    (m) under some image shift s (both hash grids built on the current positions). Only the first
-    f_cap / w_cap are stored; peak[0], peak[1] = max over rows of the true counts."""
+    (m) under some image shift s (both hash grids built on the current positions, cell width
+    ``radius``). Only the first f_cap / w_cap are stored; peak[0], peak[1] = max over rows of the
+    true counts. One thread per row (the CPU's build)."""
     r = wp.tid()
     i = wp.hash_grid_point_id(nl.grid, r)
-    xi = x[i]
     cf = int(0)
     cb = int(0)
     for s in range(shifts.shape[0]):
-        xs = xi + shifts[s]
-        q = wp.hash_grid_query(nl.grid, xs, radius)
-        j = int(0)
-        while wp.hash_grid_query_next(q, j):
-            if j != i:
-                if wp.length(xs - x[j]) < radius:
-                    if cf < nl.f_cap:
-                        nl.fluid[r * nl.f_row + cf * nl.f_slot] = j
-                    cf += 1
+        xs = x[i] + shifts[s]
+        cf = list_candidates(nl, nl.grid, xs, radius, xs, x, i, radius, r, cf, 1, 0)
         if nb > 0:
-            qb = wp.hash_grid_query(bgrid, xs, radius)
-            b = int(0)
-            while wp.hash_grid_query_next(qb, b):
-                if wp.length(xs - xb[b]) < radius:
-                    if cb < nl.w_cap:
-                        nl.wall[r * nl.w_row + cb * nl.w_slot] = b
-                    cb += 1
-    nl.fluid_count[r] = wp.min(cf, nl.f_cap)
-    nl.wall_count[r] = wp.min(cb, nl.w_cap)
-    wp.atomic_max(peak, 0, cf)
-    wp.atomic_max(peak, 1, cb)
-
-
-@wp.func
-def cell_query(grid: wp.uint64, xs: wp.vec3, cell: int, width: float):
-    """A hash-grid query of the single cell at offset (cell // 9 − 1, cell // 3 % 3 − 1, cell % 3 − 1)
-    from the cell holding xs (cells of ``width`` m: the query is centred in that cell, a quarter
-    width wide, so it visits that cell only)."""
-    o = wp.vec3(float(cell // 9 - 1), float((cell // 3) % 3 - 1), float(cell % 3 - 1))
-    base = wp.vec3(wp.floor(xs[0] / width), wp.floor(xs[1] / width), wp.floor(xs[2] / width))
-    return wp.hash_grid_query(grid, (base + o + wp.vec3(0.5)) * width, 0.25 * width)
+            cb = list_candidates(nl, bgrid, xs, radius, xs, xb, -1, radius, r, cb, 1, 1)
+    store_counts(nl, r, cf, cb, peak)
 
 
 @wp.kernel
@@ -226,33 +250,25 @@ def build_neighbor_lists_tiled(
     shifts: wp.array(dtype=wp.vec3),
     peak: wp.array(dtype=wp.int32),
 ):
-    """The lists of :func:`build_neighbor_lists`, one thread block per row: the lanes share out the
-    27 cells around the particle (times the image shifts), count their candidates, take their
-    offsets from a block-wide exclusive scan, and write them (a second walk of their cells), so a
-    row is filled in cell order whatever the block size (the CPU runs blocks of one lane). Launch
-    with ``wp.launch_tiled``; both grids must have cell width ``radius``."""
+    """The lists of :func:`build_neighbor_lists`, one thread block per row (CUDA's build): the lanes
+    share out the 27 cells around the particle (times the image shifts), count their candidates,
+    take their offsets from a block-wide exclusive scan, and write them (a second walk of their
+    cells), so a row is filled in cell order whatever the block size (the CPU runs blocks of one
+    lane). Launch with ``wp.launch_tiled``."""
     r, lane = wp.tid()
     lanes = wp.block_dim()
     i = wp.hash_grid_point_id(nl.grid, r)
-    xi = x[i]
     cells = 27 * shifts.shape[0]
+    q = 0.25 * radius
     cf = int(0)
     cb = int(0)
     c = lane
     while c < cells:
-        xs = xi + shifts[c // 27]
-        q = cell_query(nl.grid, xs, c % 27, radius)
-        j = int(0)
-        while wp.hash_grid_query_next(q, j):
-            if j != i:
-                if wp.length(xs - x[j]) < radius:
-                    cf += 1
+        xs = x[i] + shifts[c // 27]
+        centre = cell_centre(xs, c % 27, radius)
+        cf = list_candidates(nl, nl.grid, centre, q, xs, x, i, radius, r, cf, 0, 0)
         if nb > 0:
-            qb = cell_query(bgrid, xs, c % 27, radius)
-            b = int(0)
-            while wp.hash_grid_query_next(qb, b):
-                if wp.length(xs - xb[b]) < radius:
-                    cb += 1
+            cb = list_candidates(nl, bgrid, centre, q, xs, xb, -1, radius, r, cb, 0, 1)
         c += lanes
     tf = wp.tile(cf)
     tb = wp.tile(cb)
@@ -262,29 +278,14 @@ def build_neighbor_lists_tiled(
     nw = wp.tile_sum(tb)[0]
     c = lane
     while c < cells:
-        xs = xi + shifts[c // 27]
-        q = cell_query(nl.grid, xs, c % 27, radius)
-        j = int(0)
-        while wp.hash_grid_query_next(q, j):
-            if j != i:
-                if wp.length(xs - x[j]) < radius:
-                    if kf < nl.f_cap:
-                        nl.fluid[r * nl.f_row + kf * nl.f_slot] = j
-                    kf += 1
+        xs = x[i] + shifts[c // 27]
+        centre = cell_centre(xs, c % 27, radius)
+        kf = list_candidates(nl, nl.grid, centre, q, xs, x, i, radius, r, kf, 1, 0)
         if nb > 0:
-            qb = cell_query(bgrid, xs, c % 27, radius)
-            b = int(0)
-            while wp.hash_grid_query_next(qb, b):
-                if wp.length(xs - xb[b]) < radius:
-                    if kb < nl.w_cap:
-                        nl.wall[r * nl.w_row + kb * nl.w_slot] = b
-                    kb += 1
+            kb = list_candidates(nl, bgrid, centre, q, xs, xb, -1, radius, r, kb, 1, 1)
         c += lanes
     if lane == 0:
-        nl.fluid_count[r] = wp.min(nf, nl.f_cap)
-        nl.wall_count[r] = wp.min(nw, nl.w_cap)
-        wp.atomic_max(peak, 0, nf)
-        wp.atomic_max(peak, 1, nw)
+        store_counts(nl, r, nf, nw, peak)
 
 
 @wp.kernel
