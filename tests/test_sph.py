@@ -31,6 +31,11 @@ def brute_pairs(q, p, radius, period=None):
     return r
 
 
+def tank_case(dx):
+    """A 6 × 8 × 4 cm closed box and a block of liquid filling its lower 5 cm (cell centres)."""
+    return seed_box((dx / 2,) * 3, (0.06 - dx / 2, 0.05, 0.04 - dx / 2), dx), box_mesh((0, 0, 0), (0.06, 0.08, 0.04), spacing=dx)
+
+
 @pytest.mark.parametrize("period", [None, (0.06, 0.0, 0.05)])
 def test_hashgrid_neighbours_equal_brute_force(wp, period):
     rng = np.random.default_rng(1)
@@ -286,8 +291,7 @@ def test_graph_captured_substeps_match_plain_stepping(wp):
     static walls) gives bit-identical particles to plain launches."""
     dx = 0.01
     p = FluidParams(dx=dx, viscosity=1e-3, max_speed=1.0, xsph=0.1)
-    x = seed_box((dx / 2,) * 3, (0.06 - dx / 2, 0.05, 0.04 - dx / 2), dx)
-    box = box_mesh((0, 0, 0), (0.06, 0.08, 0.04), spacing=dx)
+    x, box = tank_case(dx)
     out = []
     for use_graph in (False, True):
         s = WCSPHSolver(p, x, boundaries=[MeshBoundary(box, spacing=dx)], use_graph=use_graph)
@@ -305,8 +309,7 @@ def test_dfsph_graph_with_device_side_convergence_matches_plain_stepping(wp):
     constant-density projection converges below its tolerance."""
     dx = 0.01
     p = FluidParams(dx=dx, viscosity=1e-3, max_speed=1.0)
-    x = seed_box((dx / 2,) * 3, (0.06 - dx / 2, 0.05, 0.04 - dx / 2), dx)
-    box = box_mesh((0, 0, 0), (0.06, 0.08, 0.04), spacing=dx)
+    x, box = tank_case(dx)
     out = []
     for use_graph in (False, True):
         s = DFSPHSolver(p, x, boundaries=[MeshBoundary(box, spacing=dx)], use_graph=use_graph)
@@ -333,8 +336,7 @@ def test_substep_graphs_are_reused_for_any_substep_count(wp):
         assert sum(c) == n and len(set(c)) == len(c) - c.count(64) + min(1, c.count(64))
     dx = 0.01
     p = FluidParams(dx=dx, viscosity=1e-3, max_speed=1.0)
-    x = seed_box((dx / 2,) * 3, (0.06 - dx / 2, 0.05, 0.04 - dx / 2), dx)
-    box = box_mesh((0, 0, 0), (0.06, 0.08, 0.04), spacing=dx)
+    x, box = tank_case(dx)
     out = []
     for use_graph in (False, True):
         s = WCSPHSolver(p, x, boundaries=[MeshBoundary(box, spacing=dx)], use_graph=use_graph)
