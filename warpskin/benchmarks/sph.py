@@ -175,7 +175,8 @@ def _bolus(wp, device, sim_time, sync, solver="wcsph"):
     wall = time.perf_counter() - t0
     return {"case": "bolus" if solver == "wcsph" else "bolus_dfsph", "n": s.n, "boundary": s.nb, "dx_mm": BOLUS_DX * 1e3, "substeps": s.last_substeps,
             "sim_s": t, "wall_s": wall, "wall_s_per_sim_s": wall / t, "leaks": s.count_leaks(), "graph": s.use_graph,
-            "list_builds": s.neighbor_list_builds - builds, "timed_substeps": s.step_count - steps}
+            "list_builds": s.neighbor_list_builds - builds, "timed_substeps": s.step_count - steps,
+            **({"graph_error": s.graph_error} if s.graph_error else {})}
 
 
 def main(args) -> int:
