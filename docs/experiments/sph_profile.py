@@ -50,7 +50,8 @@ def main():
     wp.synchronize_device(device)
     wall = time.perf_counter() - t0
     print(f"graphs: {g.last_substeps} sub-steps in {wall*1e3:.1f} ms = {wall/g.last_substeps*1e6:.1f} us/sub-step,"
-          f" {wall/sim:.2f} s per simulated second; leaks {g.count_leaks()}")
+          f" {wall/sim:.2f} s per simulated second; leaks {g.count_leaks()}; list builds {g.neighbor_list_builds};"
+          f" graph {g.use_graph} {g.graph_error or ''}")
 
 
 if __name__ == "__main__":
