@@ -89,7 +89,8 @@ class NeighborLists:
     ``build(x, xb, nb, shifts)`` fills them from the two hash grids (both built on the current
     positions). Capacities (neighbours per particle) start from the seeded state's counts with
     head-room and grow between outer steps (:meth:`grow_if_needed`) when the largest count comes
-    near them; a count above the capacity within one outer step is an error (:meth:`check`),
+    near them; a count above the capacity within one outer step is reported by :meth:`overflow`
+    (the solver raises it as an error),
     never a silently truncated sum. ``fixed`` capacities (fluid, wall) switch the growth off.
     The rows are laid out for the device: slot-major on CUDA (coalesced), row-major on the CPU."""
 

@@ -126,6 +126,9 @@ class WCSPHSolver:
         self.moved = wp.zeros(2, dtype=float, device=dev)
         self.rebuild_lists = wp.ones(1, dtype=wp.int32, device=dev)
         self.list_builds = wp.zeros(1, dtype=wp.int32, device=dev)
+        # flags and count of the particles outside a closed wall (the recapture's test)
+        self._outside = wp.zeros(self.n, dtype=wp.int32, device=dev)
+        self._outside_count = wp.zeros(1, dtype=wp.int32, device=dev)
         for b in self.boundaries:
             T.update_boundary_particles(wp, b, self.xb, self.vb)
         self._boundary_volumes()
@@ -373,8 +376,8 @@ class WCSPHSolver:
         from ..kernels import sph as K
 
         wp = self.wp
-        out = wp.zeros(self.n, dtype=wp.int32, device=self.device)
-        cnt = wp.zeros(1, dtype=wp.int32, device=self.device)
+        out, cnt = self._outside, self._outside_count
+        cnt.zero_()
         wp.launch(K.count_outside, dim=self.n, inputs=[b.wmesh.id, int(b.container), 1.0e6, self.x],
                   outputs=[out, cnt], device=self.device)
         c = int(cnt.numpy()[0])
