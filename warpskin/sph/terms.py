@@ -51,13 +51,14 @@ def boundary_volumes(wp, s, p, only_near_fluid: bool = False):
 
 def neighbor_lists(wp, s):
     """Re-bin the fluid and fill the neighbour lists (the wall grid must be built on the walls'
-    current positions); remember the positions they were built at."""
+    current positions); with a skin, remember the positions they were built at."""
     s.fgrid.build()
     s.nlists.build(s.x, s.xb, s.nb, s.shifts, block_dim=block_dim(s.n))
-    wp.copy(s.x_built, s.x)
-    if s.nb:
-        wp.copy(s.xb_built, s.xb)
-    s.rebuild_lists.zero_()
+    if s.neighbor_skin > 0.0:  # only the skinned lists test how far things moved since the build
+        wp.copy(s.x_built, s.x)
+        if s.nb:
+            wp.copy(s.xb_built, s.xb)
+        s.rebuild_lists.zero_()
     _launch(wp, K.next_substep, 1, inputs=[s.list_builds], device=s.device)  # a counter, for diagnostics
 
 
