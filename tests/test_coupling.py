@@ -429,3 +429,40 @@ def test_contact_responses_from_touched_dofs_equal_the_row_solves():
         want = np.linalg.solve(A, N.toarray().T)
         np.testing.assert_allclose(_contact_responses(base, N, n), want, rtol=1e-10, atol=1e-12)
     assert len(np.unique(many.indices)) < 40 and len(np.unique(few.indices)) > 3  # both branches ran
+
+
+@pytest.mark.parametrize("mu", [0.0, 0.4])
+def test_active_set_contact_solve_equals_the_full_lcp(wp, mu):
+    """The contact LCP on an active set (response columns only for the contacts the solution needs)
+    gives the full LCP's solution: a soft block tilted onto a table, with a 6 mm margin so that most
+    candidate contacts are separated (λ = 0), stepped both ways to the same states."""
+    from scipy.spatial.transform import Rotation
+
+    from warpskin.coupling import fem_collidable
+
+    def run(active):
+        b = ModelBuilder(gravity=(0.0, 0.0, -9.81))
+        table_mesh = box((0.2, 0.2, 0.02), (0.0, 0.0, -0.02))
+        table = b.add_body(kind="fixed", position=(0.0, 0.0, -0.02), name="table")
+        X, E = box_hex_mesh((3, 3, 2), (0.04, 0.04, 0.03), origin=(-0.02, -0.02, -0.015))
+        X = Rotation.from_rotvec([0.12, 0.05, 0.0]).apply(X) + [0.0, 0.0, 0.0195]
+        fem = b.add_fem(X, E, NeoHookeanMaterial(mu=2e4, kappa=2e5), density=1000.0, rayleigh=(5.0, 0.01), name="block")
+        model = b.finalize("cpu", scalar="float64")
+        solver = CoupledSolver(model, contact_pairs=[(fem_collidable(model, fem), body_collidable(model, table, table_mesh))],
+                               margin=6e-3, friction=mu, contact_active_set=active)
+        st, ctl = model.state(), model.control()
+        out, sets, cands = [], [], []
+        for _ in range(25):
+            solver.step(st, st, ctl, 0.005)
+            out.append(st.node_q.copy())
+            sets.append(solver.last_contact_rows)
+            cands.append(len(solver.last_contacts["gap"]))
+        return np.array(out), solver.last_contacts, sets, cands
+
+    q_act, c_act, sets, cands = run(True)
+    q_all, c_all, _, _ = run(False)
+    np.testing.assert_allclose(q_act, q_all, atol=1e-9)
+    np.testing.assert_allclose(c_act["force"], c_all["force"], atol=1e-6 * np.abs(c_all["force"]).max())
+    rows_per = 3 if mu > 0 else 1
+    assert max(cands) >= 12 and min(cands) > 0
+    assert sum(sets) <= 0.85 * rows_per * sum(cands), (sets, cands)  # fewer response columns than candidates

@@ -1,5 +1,6 @@
 """The contact solve of :class:`~warpskin.coupling.CoupledSolver`: tangents, the Schur-complement
-responses Y = A⁻¹ Nᵀ, projected Gauss–Seidel on the contact LCP, and the contact arrays."""
+responses Y = A⁻¹ Nᵀ, projected Gauss–Seidel on the contact LCP (on an active set of the contacts),
+and the contact arrays."""
 
 from __future__ import annotations
 
@@ -42,6 +43,97 @@ def _contact_responses(base, Nred, nred):
         return np.asarray((Nc[:, touched] @ Z.T).T)
     dense = Nred.toarray()
     return np.stack([base(dense[i]) - y0 for i in range(rows)], axis=1)
+
+
+class ContactLCP:
+    """The contact problem of one step: 0 ≤ λ ⊥ N (u0 + Y λ) + c0 − b ≥ 0 with Y = A⁻¹ Nᵀ.
+
+    ``base`` the step's affine solve (y = A⁻¹ r + y0, with ``.many`` for several right-hand sides);
+    ``Nred`` (rows, nred) the contact rows on the reduced dofs (k normal rows, then 2k friction rows
+    when ``mu`` > 0); ``c0`` (rows,) N ū; ``b`` (rows,) the target velocities (m/s).
+
+    With ``active_set`` (default) only the contacts that the solution needs get response columns:
+    the working set starts with a seed (the previous step's closed contacts) and the most violated
+    normal rows (w < 0 without contact impulses), PGS solves it, and the rows still violated by the
+    resulting velocity join it, until none is (each round adds rows, so it ends; the solution is the
+    full LCP's: the rows left out have λ = 0 and w ≥ 0). The
+    full LCP (``active_set=False``) computes a response column for every candidate contact, which on
+    the swallow's ~2000 candidates is thousands of solves a step. ``Y``/``D``/``set`` hold the last
+    working set's responses (nred, |set|), Schur complement and row indices (sorted)."""
+
+    def __init__(self, base, Nred, c0, b, nred, k, *, mu=0.0, iterations=500, tol=1e-10, active_set=True):
+        self.base, self.Nred, self.c0, self.b, self.nred, self.k = base, Nred.tocsr(), c0, b, nred, k
+        self.mu, self.iterations, self.tol, self.active_set = float(mu), int(iterations), float(tol), bool(active_set)
+        self.rows = Nred.shape[0]
+        self._cols = {}  # row -> response column A⁻¹ N_rowᵀ, for this factorisation
+        self.set = np.zeros(0, np.int64)
+        self.Y = np.zeros((nred, 0))
+        self.D = np.zeros((0, 0))
+        self.rounds = 0
+
+    def __getitem__(self, key):  # the mapping view used by the tracking controller
+        return dict(base=self.base, Nred=self.Nred, Y=self.Y, D=self.D, rows=self.k, set=self.set)[key]
+
+    def get(self, key, default=None):
+        try:
+            return self[key]
+        except KeyError:
+            return default
+
+    def _rows_of(self, contacts):
+        c = np.asarray(contacts, np.int64)
+        return np.concatenate([c, self.k + c, 2 * self.k + c]) if self.mu > 0 else c
+
+    def responses(self, rows):
+        """Y (nred, len(rows)): the response columns of these rows (computed once per factorisation)."""
+        new = [int(r) for r in rows if int(r) not in self._cols]
+        if new:
+            Ynew = _contact_responses(self.base, self.Nred[new], self.nred)
+            for r, col in zip(new, Ynew.T):
+                self._cols[r] = np.ascontiguousarray(col)
+        if not len(rows):
+            return np.zeros((self.nred, 0))
+        return np.stack([self._cols[int(r)] for r in rows], axis=1)
+
+    def solve(self, u0, warm=None, seed=None):
+        """(u (nred,), λ (rows,) impulses N·s) for the unconstrained step velocity ``u0``.
+
+        ``seed``: contact indices to start the working set with (e.g. the previous step's closed
+        contacts); the set starts with them and the most violated of the other rows (as many again,
+        at least 8), and each round adds every row still violated."""
+        k = self.k
+        w0 = self.Nred @ u0 + self.c0 - self.b
+        if self.active_set:
+            seed = np.zeros(0, np.int64) if seed is None else np.asarray(seed, np.int64)
+            viol = np.flatnonzero(w0[:k] < 0.0)
+            viol = viol[np.argsort(w0[viol])][: max(8, len(seed))]
+            C = np.union1d(seed, viol)
+        else:
+            C = np.arange(k)
+        eps = 1e-9 * max(float(np.abs(w0).max()) if len(w0) else 0.0, 1e-6)
+        warm = None if warm is None or len(warm) != self.rows else np.maximum(warm, 0.0)
+        for self.rounds in range(1, k + 2):
+            R = self._rows_of(C)
+            Y = self.responses(R)
+            D = np.asarray(self.Nred[R] @ Y)
+            nof = np.full(len(R), -1, np.int32)
+            if self.mu > 0:
+                nc = len(C)
+                nof[nc:] = np.concatenate([np.arange(nc), np.arange(nc)])
+            lamR = _pgs(D, w0[R], self.iterations, self.tol, warm=None if warm is None else warm[R],
+                        normal_of=nof, mu=self.mu) if len(R) else np.zeros(0)
+            u = u0 + Y @ lamR
+            if not self.active_set:
+                break
+            w = self.Nred[:k] @ u + self.c0[:k] - self.b[:k]
+            add = np.setdiff1d(np.flatnonzero(w < -eps), C)
+            if not len(add):
+                break
+            C = np.union1d(C, add)
+        lam = np.zeros(self.rows)
+        lam[R] = lamR
+        self.set, self.Y, self.D = R, Y, D
+        return u, lam
 
 
 def _pgs(D, w0, iterations, tol, warm=None, normal_of=None, mu=0.0):

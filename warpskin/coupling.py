@@ -34,7 +34,7 @@ from .skinning import FemMaster, Skin, SkinMarkers, compute_skin_weights
 # stay importable from here
 from .collidables import (COLLIDABLE_KINDS, Collidable, _fem_elements, body_collidable,  # noqa: E402,F401
                           fem_collidable, skin_collidable, world_collidable)
-from .contact_solve import _CONTACT_FIELDS, _contact_responses, _empty_contacts, _pgs, _tangents  # noqa: E402,F401
+from .contact_solve import _CONTACT_FIELDS, ContactLCP, _contact_responses, _empty_contacts, _pgs, _tangents  # noqa: E402,F401
 from .skin_fluid import SkinFluid  # noqa: E402,F401
 
 
@@ -171,11 +171,14 @@ class CoupledSolver(ImplicitEulerSolver):
             |λ_t| ≤ μ λ_n on each (a pyramidal cone).
         skin_springs: :class:`SkinSpring` objects (springs and muscles on skin markers).
         pgs_iterations, pgs_tol: projected Gauss–Seidel settings.
+        contact_active_set: solve the contact LCP on an active set of the candidate contacts (response
+            columns only for the contacts the solution needs; the same solution), or on all of them.
         kwargs: passed to :class:`~warpskin.dynamics.solver.ImplicitEulerSolver`.
     """
 
     def __init__(self, model, *, skins=(), contact_pairs=(), skin_springs=(), margin=1e-3, restitution_rate=0.2,
-                 friction=0.0, pgs_iterations=500, pgs_tol=1e-10, prescribed=(), **kwargs):
+                 friction=0.0, pgs_iterations=500, pgs_tol=1e-10, prescribed=(), contact_active_set=True,
+                 **kwargs):
         super().__init__(model, **kwargs)
         self.skins = {s.name: s for s in skins}
         #: :class:`~warpskin.prescribed.PrescribedNodes` moved by this solver (their ū enters each step)
@@ -214,6 +217,7 @@ class CoupledSolver(ImplicitEulerSolver):
             raise InputError(f"friction coefficient must be >= 0, got {friction}")
         self.margin, self.restitution_rate, self.friction = float(margin), float(restitution_rate), float(friction)
         self.pgs_iterations, self.pgs_tol = int(pgs_iterations), float(pgs_tol)
+        self.contact_active_set = bool(contact_active_set)
         self.last_contacts = _empty_contacts()
         self._N = None
 
@@ -475,28 +479,28 @@ class CoupledSolver(ImplicitEulerSolver):
         # target: gap + h N u >= 0 when separated (speculative), remove a fraction of penetrations;
         # friction rows aim at zero tangential velocity within |λ_t| ≤ μ λ_n
         b = np.where(gap >= 0, -gap / h, -self.restitution_rate * gap / h)
-        normal_of = np.full(k, -1, np.int32)
         if self.friction > 0:
             b = np.concatenate([b, np.zeros(2 * k)])
-            normal_of = np.concatenate([normal_of, np.arange(k), np.arange(k)]).astype(np.int32)
-        Y = _contact_responses(base, Nred, self.nred)
-        D = np.asarray(Nred @ Y)
+        lcp = ContactLCP(base, Nred, c0, b, self.nred, k, mu=self.friction, iterations=self.pgs_iterations,
+                         tol=self.pgs_tol, active_set=self.contact_active_set)
 
         def solve(rr):
             u0 = base(rr)
-            w0 = Nred @ u0 + c0 - b
-            lam = _pgs(D, w0, self.pgs_iterations, self.pgs_tol, warm=getattr(self, "_lam_warm", None),
-                       normal_of=normal_of, mu=self.friction)
-            self._lam_warm = lam
             c = self._contacts
+            ids = c["pair"] * (1 << 32) + c["vertex"]  # a contact's identity across steps: (pair, vertex of A)
+            seed = np.flatnonzero(np.isin(ids, getattr(self, "_closed_ids", ())))
+            u, lam = lcp.solve(u0, warm=getattr(self, "_lam_warm", None), seed=seed)
+            self._lam_warm = lam
+            self._closed_ids = ids[lam[:k] > 0.0]
+            self.last_contact_rows = len(lcp.set)
             force = (lam[:k] / h)[:, None] * c["normal"]
             if self.friction > 0:
                 force = force + (lam[k : 2 * k] / h)[:, None] * c["tangent1"] + (lam[2 * k :] / h)[:, None] * c["tangent2"]
             self.last_contacts = dict(c, impulse=lam[:k], force=force)
-            return u0 + Y @ lam
+            return u
 
         # the contact system, for linearisations about this step's contact set (TrackingController)
-        solve.contact = dict(base=base, Nred=Nred, Y=Y, D=D, rows=k)
+        solve.contact = lcp
         return solve
 
     def step(self, state_in, state_out, control, dt):

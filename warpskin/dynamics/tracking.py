@@ -269,9 +269,11 @@ class TrackingController:
                 S = np.flatnonzero(lam > 0.0)
                 if len(S):  # contacts with a positive impulse stay closed: N_S δu = 0
                     Y, D, Nred = contact["Y"], contact["D"], contact["Nred"]
+                    # Y's columns are the contact solve's working set (rows with λ > 0 are in it)
+                    pos = np.searchsorted(contact["set"], S) if contact.get("set") is not None else S
                     dw = Nred[S] @ Ured
-                    dlam = -np.linalg.lstsq(D[np.ix_(S, S)], dw, rcond=1e-12)[0]
-                    Ured = Ured + Y[:, S] @ dlam
+                    dlam = -np.linalg.lstsq(D[np.ix_(pos, pos)], dw, rcond=1e-12)[0]
+                    Ured = Ured + Y[:, pos] @ dlam
             H = np.asarray(J @ (P @ Ured))
             v_pred = J @ (P @ u_pred_red + ub)
             self.last_method = "columns"
