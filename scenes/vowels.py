@@ -177,7 +177,7 @@ class Vowels(Scene):
         from warpskin.coupling import CoupledSolver, ModelSkin
         from warpskin.dynamics.model import BODY_KINEMATIC
         from warpskin.dynamics.targets import NodeTarget, Trajectory
-        from warpskin.dynamics.tongue import build_tongue
+        from warpskin.dynamics.tongue import TONGUE_INTEGRATOR, build_tongue
         from warpskin.dynamics.tracking import TrackingController
         from warpskin.io.artisynth import airway_centreline, load_rigid_meshes
         from warpskin.io.trimesh import read_obj
@@ -214,7 +214,9 @@ class Vowels(Scene):
         self.skin = ModelSkin(self.model, skin_mesh, bodies=[0], body_meshes=[rigid["jaw"].mesh],
                               fems=[self.model.fems[0]], static_frames=[(identity, rigid["maxilla"].mesh)],
                               max_influences=4, name="airway")
-        self.solver = CoupledSolver(self.model, skins=[self.skin], refactor_every=10)
+        # ArtiSynth's integrator for this tongue (trapezoidal); with the hard volume constraints a KKT
+        # factorisation serves up to 10 steps as GMRES's preconditioner (each step solved exactly)
+        self.solver = CoupledSolver(self.model, skins=[self.skin], integrator=TONGUE_INTEGRATOR, kkt_reuse=10)
         self.state = self.model.state()
         self.solver.update_skin_points(self.state)
         self.control = self.model.control()
@@ -237,7 +239,7 @@ class Vowels(Scene):
             targets.append(NodeTarget(n, Trajectory(self.knot_times, np.array(pos)), name=f"node {n}"))
         self.tracker = TrackingController(self.solver, targets, w_a=p["w_a"], max_jump=p["max_jump"] or None,
                                           chase_time=p["chase_time"] or None)
-        self.audio, self.frame_times, self.frame_areas = [], [], []
+        self.audio, self.flow, self.frame_times, self.frame_areas = [], [], [], []
         self._last_t = None
         self.results = {}
 
@@ -275,6 +277,7 @@ class Vowels(Scene):
             self.voice.areas(pts)
         elif time > self._last_t:
             self.audio.append(self.voice.step(pts, max(time - self._last_t, 1.0 / self.voice.fs)))
+            self.flow.append(self.voice.last.glottal_flow[0])
         self._last_t = time
         areas = np.asarray(self.voice.area_function.areas, np.float64)  # lips → hypopharynx
         self.frame_times.append(time)
@@ -286,8 +289,9 @@ class Vowels(Scene):
             self._measure(k)
 
     def _measure(self, k):
-        """The posture at the end of hold k: tracking residual, areas, F1–F3 (TF and LPC)."""
-        from warpskin.acoustics import lpc_formants, tract_formants
+        """The posture at the end of hold k: tracking residual, areas, F1–F3 (TF, autocorrelation LPC and
+        closed-phase LPC of the sound over the second half of the hold)."""
+        from warpskin.acoustics import closed_phase_formants, lpc_formants, tract_formants
 
         v = self.sequence[k]
         err = np.asarray(self.tracker.errors[-1]) if self.tracker.errors else np.zeros(len(self.nodes))
@@ -300,9 +304,14 @@ class Vowels(Scene):
         sig = np.concatenate(self.audio) if self.audio else np.zeros(0)
         t1 = (k + 1) * self.period
         t0 = t1 - 0.5 * float(self.p["hold"])
-        lpc = [math.nan] * 3
+        lpc, cp = [math.nan] * 3, [math.nan] * 3
         if len(sig) >= int(t1 * fs) - 1 and (t1 - t0) >= 0.03:
             lpc = [float(x) for x in lpc_formants(sig, fs, start=t0, stop=t1, n_formants=3)]
+            try:
+                cp = [float(x) for x in closed_phase_formants(sig, np.concatenate(self.flow), fs, delay=length / 350.0,
+                                                              start=t0, stop=t1, n_formants=3)[0]]
+            except InputError:  # the glottis did not close long enough: no closed-phase estimate
+                pass
         self.results[f"{k}:{v}"] = dict(
             vowel=v, time=t1, residual_mm=[round(1e3 * float(e), 3) for e in err],
             unreachable=[self.nodes[j] for j in np.flatnonzero(err > 1e-3)],
@@ -310,7 +319,8 @@ class Vowels(Scene):
             excitations={n: round(float(a), 3) for n, a in zip(self.tracker.exciter_names, self.tracker.excitations)
                          if a > 1e-3},
             areas_mm2=[round(1e6 * float(a), 1) for a in areas], tf=[round(f, 1) for f in tf],
-            lpc=[round(f, 1) if math.isfinite(f) else None for f in lpc], jaw_deg=round(
+            lpc=[round(f, 1) if math.isfinite(f) else None for f in lpc],
+            cp=[round(f, 1) if math.isfinite(f) else None for f in cp], jaw_deg=round(
                 math.degrees(float(np.interp(t1, self.knot_times, self.jaw_angles))), 2))
 
     def jaw_node_error(self) -> float:
@@ -325,17 +335,19 @@ class Vowels(Scene):
 
     # ------------------------------------------------------------------ outputs
     def formants(self) -> dict:
-        """{vowel: {"tf": [F1, F2, F3], "lpc": [...], "inside": bool}} of the last visit of each vowel."""
+        """{vowel: {"tf": [F1, F2, F3], "lpc": [...], "cp": [...], "inside": {key: bool}}} of the last visit of
+        each vowel (tf: transfer function of the area function; lpc: autocorrelation LPC of the sound; cp:
+        closed-phase LPC of the sound)."""
         from warpskin.acoustics.vowels import MALE_F1_F2_BANDS
 
         out = {}
         for r in self.results.values():
             (a1, b1), (a2, b2) = MALE_F1_F2_BANDS[r["vowel"]]
             inside = {}
-            for key in ("tf", "lpc"):
+            for key in ("tf", "lpc", "cp"):
                 f = r[key]
                 inside[key] = bool(f[0] is not None and f[1] is not None and a1 <= f[0] <= b1 and a2 <= f[1] <= b2)
-            out[r["vowel"]] = dict(tf=r["tf"], lpc=r["lpc"], inside=inside)
+            out[r["vowel"]] = dict(tf=r["tf"], lpc=r["lpc"], cp=r["cp"], inside=inside)
         return out
 
     def summary(self):
@@ -343,6 +355,7 @@ class Vowels(Scene):
         for key, r in self.results.items():
             out[f"/{r['vowel']}/ F1-F3 transfer function (Hz)"] = r["tf"]
             out[f"/{r['vowel']}/ F1-F3 LPC of the sound (Hz)"] = r["lpc"]
+            out[f"/{r['vowel']}/ F1-F3 closed-phase LPC of the sound (Hz)"] = r["cp"]
             out[f"/{r['vowel']}/ tracking residual per node (mm)"] = dict(zip(map(str, self.nodes), r["residual_mm"]))
             if r["unreachable"]:
                 miss = dict(zip(self.nodes, r["residual_mm"]))
@@ -359,11 +372,14 @@ class Vowels(Scene):
             capped = [i["node"] for i in info if i["capped"]]
             if capped:
                 out[f"/{v}/ target moves capped at max_move"] = capped
+        out["tongue"] = (f"{self.solver.integrator} integrator, hard incompressibility on "
+                         f"{int(sum(np.count_nonzero(c) for c in (self.model.element_incomp or [])))} elements")
         key = "jaw-attached nodes: largest distance from the rigid jaw motion (mm)"
         out[key] = round(1e3 * self.jaw_node_error(), 6)
         inside = {v: f["inside"] for v, f in self.formants().items()}
         if inside:
-            out["inside the adult-male F1-F2 ranges (tf, lpc)"] = {v: [i["tf"], i["lpc"]] for v, i in inside.items()}
+            out["inside the adult-male F1-F2 ranges (tf, lpc, cp)"] = {v: [i["tf"], i["lpc"], i["cp"]]
+                                                                      for v, i in inside.items()}
         sig = np.concatenate(self.audio) if self.audio else np.zeros(0)
         if sig.size and not np.all(np.isfinite(sig)):
             raise InputError("vowels: the synthesized sound has non-finite samples; no WAV written")
@@ -380,15 +396,17 @@ class Vowels(Scene):
             rest = [f.frequency for f in tract_formants(self.rest_areas[::-1], self.voice.tracker.planes.length)][:2]
             pts = {"rest tract (TF)": rest}
             pts.update({f"/{v}/ model (TF)": f["tf"][:2] for v, f in self.formants().items()})
-            pts.update({f"/{v}/ model (LPC)": f["lpc"][:2] for v, f in self.formants().items()
-                        if None not in f["lpc"][:2]})
+            pts.update({f"/{v}/ model (closed-phase LPC)": f["cp"][:2] for v, f in self.formants().items()
+                        if None not in f["cp"][:2]})
             plot_f1_f2(self.p["chart"], pts, title="Simulated vowels (warpskin) vs adult-male ranges")
             out["chart"] = self.p["chart"]
         if self.p["spectrogram"] and sig.size > int(0.03 * self.voice.fs):
-            from warpskin.acoustics import formant_tracks
+            from warpskin.acoustics import closed_phase_tracks
             from warpskin.acoustics.plots import plot_spectrogram
 
-            tr = formant_tracks(sig, self.voice.fs, n_formants=3)
+            # closed-phase tracks: the tract's formants, free of the harmonic bias of autocorrelation LPC
+            tr = closed_phase_tracks(sig, np.concatenate(self.flow), self.voice.fs, n_formants=3,
+                                     delay=self.voice.tracker.planes.length / 350.0)
             plot_spectrogram(self.p["spectrogram"], sig, self.voice.fs, tracks=tr,
                              title=f"/{'–'.join(self.sequence)}/ from the dynamic simulation")
             out["spectrogram"] = self.p["spectrogram"]

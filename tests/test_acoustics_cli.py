@@ -81,9 +81,19 @@ def test_speech_synth_f0_option(wp, tmp_path, capsys):
     write_areas(f, AreaSequence([0.0], a[None], length))
     wav = tmp_path / "a.wav"
     assert main(["speech", "synth", "--areas", str(f), "--f0", "110", "--duration", "0.3", "--out", str(wav)]) == 0
-    assert "Q = " in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "Q = " in out
     x, fs = read_wav(wav)
     assert estimate_f0(x[len(x) // 3 :], fs) == pytest.approx(110, rel=0.03)
+    # the printed formants of the voice (closed-phase LPC) are the tract's: within 5 % of its transfer function
+    import re
+
+    from warpskin.acoustics import tract_formants
+
+    line = next(ln for ln in out.splitlines() if ln.startswith("formants of the voice (closed-phase LPC)"))
+    got = [float(v) for v in re.findall(r"F\d (\d+) Hz", line)][:3]
+    tf = [fm.frequency for fm in tract_formants(a, length)[:3]]
+    np.testing.assert_allclose(got, tf, rtol=0.05)
 
 
 def test_area_file_errors(tmp_path):

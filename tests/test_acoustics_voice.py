@@ -94,6 +94,56 @@ def test_voice_flow_level_and_formants(wp, voices, vowel):
     np.testing.assert_allclose(lpc[first:], tf[first:], rtol=0.05)
 
 
+def _rosenberg(f0, n, peak=300e-6, tp=0.40, tn=0.16):
+    """Rosenberg (1971) pulse C train (n,) m³/s."""
+    t = (np.arange(n) / FS * f0) % 1.0
+    g = np.where(t < tp, 0.5 * (1 - np.cos(np.pi * t / tp)), 0.0)
+    dn = (t >= tp) & (t < tp + tn)
+    g[dn] = np.cos(0.5 * np.pi * (t[dn] - tp) / tn)
+    return peak * g
+
+
+@pytest.mark.parametrize("vowel", ["uniform", "i", "u"])
+def test_closed_phase_lpc_reads_the_tubes_own_resonances(wp, vowel):
+    """Prescribed Rosenberg pulses (an ideal flow source: the transfer function's closed-glottis boundary, no
+    source-tract interaction) at F0 = 120 Hz: closed-phase LPC, whole-segment and frame-wise, gives the
+    transfer function of the area function as the tube holds it (averaged onto its cells) within 1 %, and
+    the autocorrelation LPC's own error on F1 is measured (docs/acoustics.md §3)."""
+    from warpskin.acoustics import closed_phase_tracks
+    from warpskin.acoustics.synth import resample_areas
+
+    areas, length = _vowel(vowel)
+    syn = TubeSynth(None, length, glottis=None, subglottal=None, areas=areas)
+    src = _rosenberg(120.0, int(0.5 * FS))
+    p = syn.run(len(src), areas, source=src).pressure[0]
+    tf_cells = np.array([f.frequency for f in tract_formants(resample_areas(areas[None], syn.n_cells)[0], length)[:3]])
+    cp, _ = closed_phase_formants(p, src, FS, delay=length / 350.0, start=0.2)
+    np.testing.assert_allclose(cp[:3], tf_cells, rtol=0.01)
+    t, tr = closed_phase_tracks(p, src, FS, delay=length / 350.0, n_formants=3)
+    assert tr.shape == (len(t), 3)
+    np.testing.assert_allclose(np.nanmedian(tr[t > 0.2], axis=0), tf_cells, rtol=0.01)
+    # the harmonic bias of autocorrelation LPC alone (no interaction): F1 of /i/ 6 % low at F0 = 120 Hz
+    tf = np.array([f.frequency for f in tract_formants(areas, length)[:3]])
+    f1 = lpc_formants(p, FS, start=0.2)[0]
+    assert abs(f1 / tf[0] - 1) < (0.08 if vowel == "i" else 0.05)
+
+
+def test_closed_phase_tracks_refuse_bad_input(wp):
+    from warpskin.acoustics import closed_phase_tracks
+
+    with pytest.raises(InputError, match="same length"):
+        closed_phase_tracks(np.zeros(4000), np.zeros(3000), FS)
+    with pytest.raises(InputError, match="too short"):
+        closed_phase_tracks(np.zeros(100), np.zeros(100), FS)
+    x = np.zeros(4000)
+    x[7] = np.nan
+    with pytest.raises(InputError, match="non-finite"):
+        closed_phase_tracks(x, np.zeros(4000), FS)
+    # a glottis that never closes: no closed-phase frame, all NaN
+    _, tr = closed_phase_tracks(np.random.default_rng(0).normal(size=4000), np.ones(4000), FS)
+    assert np.isnan(tr).all()
+
+
 def test_f0_control_reaches_or_refuses(wp):
     a, length = fant_vowel("a")
     # the old failures: --f0 100 gave 50 Hz (double pulsing), --f0 120 --pressure 1000 raised

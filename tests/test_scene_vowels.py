@@ -72,6 +72,10 @@ def test_vowels_scene_opens_the_jaw_tracks_and_speaks(wp, airway_data, tmp_path)
                                                   "glide": 0.05, "wav": str(wav), "chart": str(chart),
                                                   "spectrogram": str(spec)})["scene_summary"]
     assert s["/a/ jaw opening (deg)"] == pytest.approx(6.0)
+    # ArtiSynth's integrator for this tongue, with its hard volume constraints (all 740 hexes)
+    from warpskin.dynamics.tongue import TONGUE_INTEGRATOR
+
+    assert s["tongue"] == f"{TONGUE_INTEGRATOR} integrator, hard incompressibility on 740 elements"
     # the jaw-attached nodes ride on the rotating jaw (attachments are exact, not penalised)
     assert s["jaw-attached nodes: largest distance from the rigid jaw motion (mm)"] < 1e-6
     tf = s["/a/ F1-F3 transfer function (Hz)"]

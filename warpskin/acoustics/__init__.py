@@ -11,7 +11,7 @@ Warp is imported only when a sectioner or synthesizer is built.
 
 from .areafile import AreaSequence, read_areas, write_areas
 from .areas import AreaFunction, AreaFunctionTracker, area_function, centreline_planes, read_centreline
-from .formants import closed_phase_formants, formant_tracks, lpc_formants, tract_formants
+from .formants import closed_phase_formants, closed_phase_tracks, formant_tracks, lpc_formants, tract_formants
 from .glottis import TwoMassParams
 from .pitch import q_for_f0
 from .subglottal import SubglottalParams
@@ -33,6 +33,7 @@ __all__ = [
     "area_function",
     "centreline_planes",
     "closed_phase_formants",
+    "closed_phase_tracks",
     "fant_vowel",
     "formant_tracks",
     "lpc_formants",

@@ -204,15 +204,35 @@ def cmd_synth(args) -> int:
         f" peak glottal flow {snd.glottal_flow.max() * 1e6:.0f} cm³/s, {snd.spl(min(0.1, duration / 2)):.1f} dB SPL at"
         f" {snd_distance(args):g} m, synthesis {duration / elapsed:.1f}x real time{calibration}"
     )
+    cp = _voice_formants(snd, seq.length, duration)
+    if cp is not None:
+        print("formants of the voice (closed-phase LPC): " + ", ".join(f"F{i + 1} {v:.0f} Hz" for i, v in enumerate(cp)
+                                                                       if np.isfinite(v)))
     if not np.isfinite(snd.f0):
         print("warning: not a regular voice (the glottis does not oscillate with one pulse per period at this Q and"
               " pressure); give --f0 to have Q chosen, or change --q", file=sys.stderr)  # fmt: skip
     if args.plot:
-        from .formants import formant_tracks
+        from .formants import closed_phase_tracks, formant_tracks
         from .plots import plot_spectrogram
 
-        plot_spectrogram(args.plot, snd.pressure, args.fs, tracks=formant_tracks(snd.pressure, args.fs))
+        try:  # the tract's formants from the closed phases; autocorrelation LPC where the glottis never closes
+            tracks = closed_phase_tracks(snd.pressure, snd.glottal_flow, args.fs, delay=seq.length / 350.0)
+        except InputError:
+            tracks = formant_tracks(snd.pressure, args.fs)
+        plot_spectrogram(args.plot, snd.pressure, args.fs, tracks=tracks)
     return 0
+
+
+def _voice_formants(snd, length: float, duration: float):
+    """F1–F4 (Hz) of a synthesized voice by closed-phase LPC over its second half (None if the glottis does not
+    close long enough: docs/acoustics.md §3)."""
+    from .formants import closed_phase_formants
+
+    try:
+        return closed_phase_formants(snd.pressure, snd.glottal_flow, snd.fs, delay=length / 350.0,
+                                     start=duration / 2, stop=duration)[0]
+    except InputError:
+        return None
 
 
 def snd_distance(args) -> float:

@@ -180,6 +180,54 @@ def _decimate(x: np.ndarray, factor: int, taps: int = 33) -> np.ndarray:
     return np.convolve(x, h, mode="same")[::factor]
 
 
+#: lowest formant (Hz) the closed-phase analysis reports. Below ≈ 150 Hz this tube's transfer function has
+#: no resonance, only the yielding walls' pole–zero pair (a 2 dB dip at 50–90 Hz on Fant's /i/ and /u/), which an
+#: all-pole fit of the closed phases represents by a low, wide pole (75–97 Hz, B 14–200 Hz) that would
+#: otherwise be taken for F1; the adult-male F1 ranges start at 200 Hz (``vowels.MALE_F1_F2_BANDS``).
+CLOSED_PHASE_FMIN = 150.0
+
+
+def _closed_phase_setup(signal, glottal_flow, fs, delay, target_fs, order, closed_level):
+    """Decimated, pre-emphasised signal y, its rate, the predictor order and the indices n (of y) where the
+    source is zero from n − order − reach to n + reach (the rows of the covariance LPC)."""
+    x = np.asarray(signal, dtype=np.float64).reshape(-1)
+    g = np.asarray(glottal_flow, dtype=np.float64).reshape(-1)
+    if x.shape != g.shape:
+        raise InputError(f"signal {x.shape} and glottal flow {g.shape} must have the same length")
+    if not (np.isfinite(x).all() and np.isfinite(g).all()):
+        raise InputError("signal or glottal flow has non-finite samples")
+    if not fs > 0:
+        raise InputError(f"sample rate must be > 0 Hz, got {fs}")
+    factor = max(1, int(round(fs / target_fs)))
+    fs2 = fs / factor
+    shift = int(round(delay * fs))
+    closed = g <= closed_level * max(g.max(), 1e-30)
+    closed = np.concatenate([np.zeros(shift, bool), closed[: len(closed) - shift]])  # as seen at the signal
+    y = _decimate(x, factor)
+    y = np.append(y[0], y[1:] - 0.97 * y[:-1])  # pre-emphasis (one more sample of reach, better conditioning)
+    m = closed[::factor][: len(y)]
+    order = order or int(2 + fs2 / 800)
+    reach = 33 // 2 // factor + 2
+    # keep n only where the source is zero at n - order - reach ... n + reach
+    bad = np.convolve((~m).astype(float), np.ones(2 * reach + order + 1), mode="full")[reach : reach + len(m)] > 0
+    idx = np.nonzero(~bad)[0]
+    return y, fs2, factor, order, idx[idx >= order + reach]
+
+
+def _covariance_lpc(y, idx, order, fs2, n_formants, fmin, bmax):
+    cols = np.stack([y[idx - j] for j in range(1, order + 1)], axis=1)
+    a, *_ = np.linalg.lstsq(cols, -y[idx], rcond=None)
+    roots = np.roots(np.r_[1.0, a])
+    out = np.abs(roots) > 1.0
+    roots[out] = 1.0 / np.conj(roots[out])  # the covariance method may give unstable poles: reflect them
+    f, b = _roots_to_formants(np.poly(roots).real, fs2, fmin, bmax)
+    out_f = np.full(n_formants, np.nan)
+    out_b = np.full(n_formants, np.nan)
+    n = min(n_formants, len(f))
+    out_f[:n], out_b[:n] = f[:n], b[:n]
+    return out_f, out_b
+
+
 def closed_phase_formants(
     signal,
     glottal_flow,
@@ -192,7 +240,7 @@ def closed_phase_formants(
     order: int | None = None,
     closed_level: float = 0.02,
     n_formants: int = 4,
-    fmin: float = 90.0,
+    fmin: float = CLOSED_PHASE_FMIN,
     bmax: float = 400.0,
 ):
     """Formants (n_formants,) Hz and bandwidths (n_formants,) Hz of a voice from its glottal closed phases:
@@ -211,46 +259,51 @@ def closed_phase_formants(
     into the unit circle, which keeps their frequency): its bandwidths are rough, and on Fant's /u/
     (F1 and F2 close together, F3 with a 6 Hz bandwidth) it misses F1–F2 at F0 ≈ 180 Hz.
     """
-    x = np.asarray(signal, dtype=np.float64).reshape(-1)
-    g = np.asarray(glottal_flow, dtype=np.float64).reshape(-1)
-    if x.shape != g.shape:
-        raise InputError(f"signal {x.shape} and glottal flow {g.shape} must have the same length")
-    if not (np.isfinite(x).all() and np.isfinite(g).all()):
-        raise InputError("signal or glottal flow has non-finite samples")
-    dur = len(x) / fs
+    y, fs2, factor, order, idx = _closed_phase_setup(signal, glottal_flow, fs, delay, target_fs, order,
+                                                     closed_level)
+    dur = len(np.asarray(signal).reshape(-1)) / fs
     i0 = int((0.1 * dur if start is None else start) * fs)
     i1 = int((0.9 * dur if stop is None else stop) * fs)
-    factor = max(1, int(round(fs / target_fs)))
-    fs2 = fs / factor
-    shift = int(round(delay * fs))
-    closed = g <= closed_level * max(g.max(), 1e-30)
-    closed = np.concatenate([np.zeros(shift, bool), closed[: len(closed) - shift]])  # as seen at the signal
-    y = _decimate(x, factor)
-    y = np.append(y[0], y[1:] - 0.97 * y[:-1])  # pre-emphasis (one more sample of reach, better conditioning)
-    m = closed[::factor][: len(y)]
-    order = order or int(2 + fs2 / 800)
-    reach = 33 // 2 // factor + 2
-    # keep n only where the source is zero at n - order - reach ... n + reach
-    bad = ~m
-    k = order + reach
-    bad = np.convolve(bad.astype(float), np.ones(2 * reach + order + 1), mode="full")[reach : reach + len(bad)] > 0
-    # (the window above covers n - order - reach .. n + reach)
-    idx = np.nonzero(~bad)[0]
-    lo, hi = i0 // factor, i1 // factor
-    idx = idx[(idx >= max(lo, k)) & (idx < hi)]
+    idx = idx[(idx >= i0 // factor) & (idx < i1 // factor)]
     if len(idx) < 4 * order:
         raise InputError(
             f"too few closed-phase samples ({len(idx)}) for covariance LPC of order {order}: the glottis must"
             " close for longer than the predictor order plus the filter reach"
         )
-    cols = np.stack([y[idx - j] for j in range(1, order + 1)], axis=1)
-    a, *_ = np.linalg.lstsq(cols, -y[idx], rcond=None)
-    roots = np.roots(np.r_[1.0, a])
-    out = np.abs(roots) > 1.0
-    roots[out] = 1.0 / np.conj(roots[out])  # the covariance method may give unstable poles: reflect them
-    f, b = _roots_to_formants(np.poly(roots).real, fs2, fmin, bmax)
-    out_f = np.full(n_formants, np.nan)
-    out_b = np.full(n_formants, np.nan)
-    n = min(n_formants, len(f))
-    out_f[:n], out_b[:n] = f[:n], b[:n]
-    return out_f, out_b
+    return _covariance_lpc(y, idx, order, fs2, n_formants, fmin, bmax)
+
+
+def closed_phase_tracks(
+    signal,
+    glottal_flow,
+    fs: float,
+    *,
+    delay: float = 0.0,
+    frame: float = 0.04,
+    hop: float = 0.010,
+    target_fs: float = 22050.0,
+    order: int | None = None,
+    closed_level: float = 0.02,
+    n_formants: int = 4,
+    fmin: float = CLOSED_PHASE_FMIN,
+    bmax: float = 400.0,
+):
+    """Closed-phase formant tracks: times (T,) s at frame centres and F (T, n_formants) Hz (NaN where a
+    ``frame`` s window holds fewer than 4 × order closed-phase samples, e.g. silence or a glottis that
+    does not close). Each frame is :func:`closed_phase_formants` over the closed phases inside it
+    (multi-cycle covariance LPC; 40 ms hold ≈ 4–5 cycles at 110 Hz); the frames follow
+    :func:`formant_tracks`'s (centre = start + frame/2, every ``hop`` s)."""
+    x = np.asarray(signal, dtype=np.float64).reshape(-1)
+    if x.size < int(frame * fs):
+        raise InputError(f"signal too short for closed-phase tracks: {x.size} samples < one {frame * 1e3:.0f} ms frame")
+    y, fs2, factor, order, idx = _closed_phase_setup(signal, glottal_flow, fs, delay, target_fs, order,
+                                                     closed_level)
+    nwin = int(round(frame * fs2))
+    step = max(1, int(round(hop * fs2)))
+    starts = np.arange(0, len(y) - nwin + 1, step)
+    out = np.full((len(starts), n_formants), np.nan)
+    for j, s0 in enumerate(starts):
+        sel = idx[(idx >= s0) & (idx < s0 + nwin)]
+        if len(sel) >= 4 * order and np.any(y[sel]):
+            out[j] = _covariance_lpc(y, sel, order, fs2, n_formants, fmin, bmax)[0]
+    return (starts + nwin / 2) / fs2, out

@@ -52,6 +52,8 @@ class SkinVoice:
             device=device,
         )
         self.area_function = None
+        #: the last buffer's :class:`.synth.BufferOutput` (lip and glottal flow, pressure, subglottal pressure)
+        self.last = None
         self._started = False
 
     def areas(self, points) -> np.ndarray:
@@ -61,7 +63,8 @@ class SkinVoice:
         return np.maximum(a[::-1] if self.lips_first else a, self.min_area)
 
     def step(self, points, frame_dt: float) -> np.ndarray:
-        """Radiated pressure (Pa) for the next ``frame_dt`` s, the tract moving to the shape of ``points``."""
+        """Radiated pressure (Pa) for the next ``frame_dt`` s, the tract moving to the shape of ``points``
+        (the glottal flow of the same samples: ``self.last.glottal_flow[0]``, m³/s)."""
         n = int(round(frame_dt * self.fs))
         if n < 1:
             raise InputError(f"frame_dt must be at least one sample (1/{self.fs:g} s), got {frame_dt}")
@@ -69,4 +72,5 @@ class SkinVoice:
         if not self._started:  # start from the first shape instead of the synthesizer's default tube
             self.synth.set_areas(target, now=True)
             self._started = True
-        return self.synth.run(n, target).pressure[0]
+        self.last = self.synth.run(n, target)
+        return self.last.pressure[0]
