@@ -11,9 +11,9 @@ nodes. The targets of each vowel come from Fant's X-ray area functions (1960, th
 The run visits ``sequence`` (default ``i,u,a``): a ``glide`` from the previous posture, then a
 ``hold``; the synthesizer (:class:`~warpskin.acoustics.SkinVoice`) runs inside the simulation, one
 frame of audio per recorded frame. At the end of each hold the scene measures F1–F3 of the area
-function (transfer function) and of the sound (LPC over the second half of the hold), and the
-tracking residual of the posture. ``wav=``, ``chart=`` (F1–F2 chart PNG), ``spectrogram=`` (PNG with
-LPC formant tracks) write the outputs.
+function (transfer function) and of the sound (autocorrelation and closed-phase LPC over the second half of
+the hold), and the tracking residual of the posture. ``wav=``, ``chart=`` (F1–F2 chart PNG), ``spectrogram=``
+(PNG with closed-phase formant tracks) write the outputs.
 """
 
 from __future__ import annotations
@@ -143,7 +143,7 @@ class Vowels(Scene):
         "f0": Param(110.0, unit="Hz", help="voice fundamental frequency"),
         "wav": Param("", help="write the synthesised voice to this .wav file (empty: none)"),
         "chart": Param("", help="write the F1-F2 chart of the held vowels to this PNG (empty: none)"),
-        "spectrogram": Param("", help="write the spectrogram with formant tracks to this PNG (empty: none)"),
+        "spectrogram": Param("", help="write the spectrogram with closed-phase formant tracks to this PNG (empty: none)"),
     }
     duration = 1.05  # 3 × (glide + hold)
     dt = 0.005       # ArtiSynth's BadinJawHyoid step
@@ -214,13 +214,17 @@ class Vowels(Scene):
         self.skin = ModelSkin(self.model, skin_mesh, bodies=[0], body_meshes=[rigid["jaw"].mesh],
                               fems=[self.model.fems[0]], static_frames=[(identity, rigid["maxilla"].mesh)],
                               max_influences=4, name="airway")
-        # ArtiSynth's integrator for this tongue (trapezoidal); with the hard volume constraints a KKT
-        # factorisation serves up to 10 steps as GMRES's preconditioner (each step solved exactly)
-        self.solver = CoupledSolver(self.model, skins=[self.skin], integrator=TONGUE_INTEGRATOR, kkt_reuse=10)
+        # ArtiSynth's integrator for this tongue (trapezoidal) and a fresh KKT factorisation every step: the
+        # controller's 18 response solves a step are then direct (with kkt_reuse each is a GMRES solve, and the
+        # controller took 3.4 s a step against 0.47 s for the step itself)
+        self.solver = CoupledSolver(self.model, skins=[self.skin], integrator=TONGUE_INTEGRATOR)
         self.state = self.model.state()
         self.solver.update_skin_points(self.state)
         self.control = self.model.control()
-        self.voice = SkinVoice(skin_mesh.faces, len(skin_mesh.points), airway_centreline(), lips_first=True)
+        # follow: each plane keeps the lumen it found at rest as the skin moves (the lip plane's region
+        # otherwise jumps to the face patch's chord-closed open boundary during /u/: a click)
+        self.voice = SkinVoice(skin_mesh.faces, len(skin_mesh.points), airway_centreline(), lips_first=True,
+                               area_options=dict(follow=True))
         rest_lips_first = self.voice.tracker.update(skin_mesh.points).areas
         self.rest_areas = rest_lips_first
         a0 = self.voice.areas(self.state.skin_points["airway"])
@@ -354,7 +358,7 @@ class Vowels(Scene):
         out = {}
         for key, r in self.results.items():
             out[f"/{r['vowel']}/ F1-F3 transfer function (Hz)"] = r["tf"]
-            out[f"/{r['vowel']}/ F1-F3 LPC of the sound (Hz)"] = r["lpc"]
+            out[f"/{r['vowel']}/ F1-F3 autocorrelation LPC of the sound (Hz)"] = r["lpc"]
             out[f"/{r['vowel']}/ F1-F3 closed-phase LPC of the sound (Hz)"] = r["cp"]
             out[f"/{r['vowel']}/ tracking residual per node (mm)"] = dict(zip(map(str, self.nodes), r["residual_mm"]))
             if r["unreachable"]:

@@ -234,3 +234,33 @@ def test_centre_outside_every_contour_uses_the_nearest(wp):
     af = area_function(pts, faces, line, n_planes=3)
     assert [r.status for r in af.regions] == ["nearest"] * 3
     np.testing.assert_allclose(af.areas, ngon_area(n, 0.005, 0.005), rtol=1e-5)
+
+
+def test_follow_keeps_the_lumen_when_another_contour_comes_around_the_centreline(wp):
+    """Two tubes: the lumen (r 5 mm, 8 mm off the centreline) and a wide one (r 15 mm) that slides over the
+    centreline point. Fixed query point: the region jumps to the wide tube. ``follow``: it stays on the lumen
+    (the area of its known n-gon), and follow with recentre is refused."""
+    from warpskin.acoustics.areas import AreaFunctionTracker
+
+    n = 24
+    pa, fa = straight_tube(0.1, 0.005, 0.005, n=n)
+    pb, fb = straight_tube(0.1, 0.015, 0.015, n=n)
+    pa[:, 0] += 0.008
+    pts, faces = np.concatenate([pa, pb]), np.concatenate([fa, fb + len(pa)])
+    line = np.array([[0, 0, 0.02], [0, 0, 0.08]])
+    lumen, wide = ngon_area(n, 0.005, 0.005), ngon_area(n, 0.015, 0.015)
+    shifts = [-0.05, -0.03, -0.02, -0.013]  # the wide tube's x offset per frame: it comes around the centreline
+    got = {}
+    for follow in (False, True):
+        tr = AreaFunctionTracker(faces, len(pts), line, 3, follow=follow)
+        got[follow] = []
+        for dx in shifts:
+            p = pts.copy()
+            p[len(pa):, 0] += dx
+            got[follow].append(tr.update(p).areas)
+    np.testing.assert_allclose(got[False][0], lumen, rtol=1e-5)  # nearest: the lumen
+    np.testing.assert_allclose(got[False][-1], wide, rtol=1e-5)  # the wide tube now encloses the point
+    for a in got[True]:
+        np.testing.assert_allclose(a, lumen, rtol=1e-5)
+    with pytest.raises(InputError, match="follow=True needs recentre=0"):
+        AreaFunctionTracker(faces, len(pts), line, 3, follow=True, recentre=1)

@@ -227,7 +227,12 @@ def _check_mode(mode, open_contours, rectangle):
 class AreaFunctionTracker:
     """Area function of a deforming mesh, every frame: planes from a centreline, a Warp sectioner.
 
-    ``faces`` (m, 3); ``centreline`` (K, 3) m; options as :func:`area_function`.
+    ``faces`` (m, 3); ``centreline`` (K, 3) m; options as :func:`area_function`, and ``follow``: from the
+    second :meth:`update` on, each plane's region is the one around the previous frame's region centroid
+    (in that plane) instead of around the centreline point. A lumen moves continuously, so the region
+    follows it instead of jumping to another contour that comes to enclose the fixed centreline point (on
+    the vowels' lip plane, the face patch's open boundary closed by a chord: 76 → 665 → 771 → 75 mm² in
+    three frames, a click in the sound). Needs ``recentre=0`` (fixed planes).
     """
 
     def __init__(
@@ -243,6 +248,7 @@ class AreaFunctionTracker:
         mode: str = "enclosing",
         recentre: int = 0,
         lateral=(0.0, 1.0, 0.0),
+        follow: bool = False,
         device=None,
     ):
         self.rectangle = _check_mode(mode, open_contours, rectangle)
@@ -252,6 +258,10 @@ class AreaFunctionTracker:
         self.open_contours = open_contours
         self.floor = float(floor)
         self.recentre = int(recentre)
+        if follow and self.recentre:
+            raise InputError("follow=True needs recentre=0 (it follows regions on fixed planes)")
+        self.follow = bool(follow)
+        self._centres = None  # (P, 2) in-plane points the regions are looked for around (follow)
         self.lateral = lateral
         self.n_planes = int(n_planes)
         self.centreline = check_centreline(centreline)
@@ -259,10 +269,17 @@ class AreaFunctionTracker:
         self.sectioner = PlaneSectioner(faces, n_points, device=device)
 
     def _regions(self, planes: Planes) -> list[Region]:
-        return [
-            region_area(c, rectangle=self.rectangle, open_contours=self.open_contours, mode=self.mode)
-            for c in self.sectioner.contours(planes)
+        cs = self.sectioner.contours(planes)
+        centres = self._centres if self._centres is not None else np.zeros((len(cs), 2))
+        regions = [
+            region_area(c, centre=centres[i], rectangle=self.rectangle, open_contours=self.open_contours,
+                        mode=self.mode)
+            for i, c in enumerate(cs)
         ]
+        if self.follow:
+            self._centres = np.array([r.centroid if r.status != "miss" else centres[i]
+                                      for i, r in enumerate(regions)])
+        return regions
 
     def update(self, points) -> AreaFunction:
         """Area function of the mesh at ``points`` (n, 3) m (NumPy or a Warp vec3 array)."""

@@ -3,7 +3,7 @@
 Both run the ``vowels`` scene (:mod:`warpskin.scenes.vowels`; needs the ArtiSynth airway data):
 ``postures`` holds each vowel long enough to measure it and draws the F1–F2 chart of the simulated
 vowels against the adult-male ranges; ``transition`` glides through the vowels and writes the sound
-and its spectrogram with LPC formant tracks. Either prints F1–F3 per vowel and the tracking residual.
+and its spectrogram with closed-phase formant tracks. Either prints F1–F3 per vowel and the tracking residual.
 """
 
 from __future__ import annotations
