@@ -222,9 +222,10 @@ class Vowels(Scene):
         self.solver.update_skin_points(self.state)
         self.control = self.model.control()
         # follow: each plane keeps the lumen it found at rest as the skin moves (the lip plane's region
-        # otherwise jumps to the face patch's chord-closed open boundary during /u/: a click)
+        # otherwise jumps to the face patch's chord-closed open boundary during /u/: a click); smooth: dA/dt
+        # continuous across frames (linear frames reverse it in one sample where the blade moves fast: a click)
         self.voice = SkinVoice(skin_mesh.faces, len(skin_mesh.points), airway_centreline(), lips_first=True,
-                               area_options=dict(follow=True))
+                               area_options=dict(follow=True), interpolation="smooth")
         rest_lips_first = self.voice.tracker.update(skin_mesh.points).areas
         self.rest_areas = rest_lips_first
         a0 = self.voice.areas(self.state.skin_points["airway"])

@@ -264,3 +264,33 @@ def test_follow_keeps_the_lumen_when_another_contour_comes_around_the_centreline
         np.testing.assert_allclose(a, lumen, rtol=1e-5)
     with pytest.raises(InputError, match="follow=True needs recentre=0"):
         AreaFunctionTracker(faces, len(pts), line, 3, follow=True, recentre=1)
+
+
+def test_skin_voice_smooth_interpolation_has_no_wall_click(wp):
+    """A tube that narrows fast for three 10 ms frames and then widens back: 'linear' moves the areas at a
+    constant rate within each frame, so dA/dt reverses in one sample and the moving-wall term clicks;
+    'smooth' (the quadratic B-spline through the frames) ends each frame at the midpoint of the last two
+    frames' areas and keeps dA/dt continuous, so the largest sample-to-sample jump of the sound is smaller."""
+    from warpskin.acoustics.synth import resample_areas
+    from warpskin.acoustics.voice import SkinVoice
+
+    pts, faces = straight_tube(0.17, 0.01, 0.01, n=16, rings=18)
+    line = np.array([[0, 0, 0.0005], [0, 0, 0.1695]])
+    scales = [1.0] * 8 + [0.85, 0.7, 0.55, 0.7, 0.85] + [1.0] * 6
+    jumps = {}
+    for mode in ("linear", "smooth"):
+        voice = SkinVoice(faces, len(pts), line, n_planes=20, interpolation=mode)
+        out, prev = [], None
+        for s in scales:
+            out.append(voice.step(pts * [s, s, 1.0], 0.01))
+            a = np.maximum(voice.area_function.areas, voice.min_area)
+            if mode == "smooth" and prev is not None:  # the tube ends the frame at the midpoint of the last two
+                np.testing.assert_allclose(voice.synth._areas, resample_areas(0.5 * (prev + a)[None], voice.synth.n_cells),
+                                           rtol=1e-12)
+            prev = a
+        x = np.concatenate(out)
+        assert np.isfinite(x).all() and x.shape == (len(scales) * 441,)
+        jumps[mode] = np.abs(np.diff(x[8 * 441 :])).max() / np.abs(np.diff(x[4 * 441 : 8 * 441])).max()
+    assert jumps["smooth"] < 0.7 * jumps["linear"], jumps
+    with pytest.raises(InputError, match="interpolation must be"):
+        SkinVoice(faces, len(pts), line, interpolation="cubic")

@@ -9,13 +9,15 @@ ArtiSynth used.
 
 from __future__ import annotations
 
+from dataclasses import fields
+
 import numpy as np
 
 from ..errors import InputError
 from .areas import AreaFunctionTracker
 from .glottis import TwoMassParams
 from .subglottal import SubglottalParams
-from .synth import TubeSynth
+from .synth import BufferOutput, TubeSynth
 from .tube import TubeParams
 
 
@@ -24,7 +26,14 @@ class SkinVoice:
     lips → glottis (ArtiSynth's does). ``glottis``, ``subglottal``, ``params`` as in :class:`TubeSynth`
     (``self.synth``; change the glottis while running with ``self.synth.set_glottis``, e.g. a Q from
     :func:`.pitch.q_for_f0` on the current areas). Other options go to :class:`AreaFunctionTracker`
-    (``area_options``)."""
+    (``area_options``).
+
+    ``interpolation`` of the areas between frames: 'linear' (the tube moves linearly to each new frame's
+    areas over that frame: dA/dt jumps at every frame, and the moving-wall term turns a jump into a click
+    where the tract moves fast) or 'smooth': the quadratic B-spline through the frames (from the midpoint
+    of frames k−2, k−1 to that of k−1, k, with frame k−1 as control point), whose dA/dt is continuous; it
+    needs no frame ahead but lags the skin by 1.5 frames (15 ms at 100 fps). Each frame then runs in
+    sub-buffers of equal length (≥ 32 samples, at most 16), linear in between."""
 
     def __init__(
         self,
@@ -41,8 +50,13 @@ class SkinVoice:
         subglottal: SubglottalParams | None = SubglottalParams(),
         min_area: float = 1e-6,
         area_options: dict | None = None,
+        interpolation: str = "linear",
         device=None,
     ):
+        if interpolation not in ("linear", "smooth"):
+            raise InputError(f"interpolation must be 'linear' or 'smooth', got {interpolation!r}")
+        self.interpolation = interpolation
+        self._knots = None  # (midpoint of the last two frames, the last frame) for 'smooth'
         self.tracker = AreaFunctionTracker(faces, n_points, centreline, n_planes, device=device, **(area_options or {}))
         self.lips_first = bool(lips_first)
         self.min_area = float(min_area)
@@ -71,6 +85,26 @@ class SkinVoice:
         target = self.areas(points)
         if not self._started:  # start from the first shape instead of the synthesizer's default tube
             self.synth.set_areas(target, now=True)
+            self._knots = (target, target)
             self._started = True
-        self.last = self.synth.run(n, target)
+        if self.interpolation == "linear":
+            self.last = self.synth.run(n, target)
+            return self.last.pressure[0]
+        m0, c = self._knots
+        m1 = 0.5 * (c + target)
+        parts = _equal_parts(n)
+        outs = []
+        for j in range(1, parts + 1):
+            u = j / parts
+            outs.append(self.synth.run(n // parts, (1 - u) ** 2 * m0 + 2 * u * (1 - u) * c + u * u * m1))
+        self._knots = (m1, target)
+        self.last = BufferOutput(*(np.concatenate([getattr(o, f.name) for o in outs], axis=1) for f in fields(BufferOutput)))
         return self.last.pressure[0]
+
+
+def _equal_parts(n: int, shortest: int = 32, most: int = 16) -> int:
+    """The largest number of equal sub-buffers (≤ ``most``, each ≥ ``shortest`` samples) that divide ``n``."""
+    for k in range(min(most, n // shortest), 1, -1):
+        if n % k == 0:
+            return k
+    return 1
