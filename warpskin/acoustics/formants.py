@@ -2,7 +2,11 @@
 
 Peak picking (``response_formants``) has no harmonic bias and is what the tests use with tight
 tolerances. LPC (``lpc_formants``, ``formant_tracks``) works on any sound: resample to ~11 kHz,
-pre-emphasise, Hamming frames, autocorrelation + Levinson–Durbin, roots of the predictor.
+pre-emphasise, Hamming frames, autocorrelation + Levinson–Durbin, roots of the predictor. For a
+synthesized voice, whose glottal flow is known, closed-phase covariance LPC (``closed_phase_formants``,
+``closed_phase_tracks``) reads the tract's own resonances, free of the harmonic sampling, the glottal
+spectrum and the open phase's source–tract interaction that autocorrelation LPC folds into F1
+(docs/acoustics.md §3).
 """
 
 from __future__ import annotations
