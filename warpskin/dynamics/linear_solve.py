@@ -15,6 +15,7 @@ import scipy.sparse.linalg as spla
 
 from ..errors import SimulationError
 from .cg import WarpCG
+from .minres import make_minres_solver
 
 
 @dataclass
@@ -99,6 +100,9 @@ class LinearSolveMixin:
     #: system (exact to ``kkt_rtol``; refactorised when GMRES stalls); 1 refactorises every solve
     kkt_reuse = 1
     kkt_rtol = 1e-9
+    #: linear_solver="minres": restarts from the last iterate when float32 rounding left the true residual
+    #: above 10 × cg_rtol (warpskin/dynamics/minres.py)
+    minres_restarts = 2
 
     def _factor_kkt(self, K, nc):
         """LU of a KKT matrix: symmetric-mode MMD ordering without pivoting (fast; the −εI block keeps
@@ -187,6 +191,8 @@ class LinearSolveMixin:
         return iterative
 
     def _make_solver(self, Ared, Gred, G, ub):
+        if self.linear_solver == "minres":  # device saddle-point solve (warpskin/dynamics/minres.py)
+            return make_minres_solver(self, Ared, Gred, G, ub)
         if Gred is not None and Gred.shape[0]:
             nc = Gred.shape[0]
             K = sp.bmat([[Ared, Gred.T], [Gred, self._kkt_regularisation(Ared, Gred)]], format="csc")

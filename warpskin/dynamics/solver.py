@@ -13,7 +13,9 @@ I_w(q⁺) ω⁺ = I_w(q) ω + h τ (a few back-substitutions with the same facto
 joint position errors are projected out (the paper's eq. 1): (G W Gᵀ) μ = −φ, Δq = W Gᵀ μ.
 
 Linear solvers: ``"direct"`` (SciPy SuperLU; ``direct_method`` "splu-sym" = MMD(AᵀA+A) ordering in
-symmetric mode, or "superlu" = default COLAMD), and ``"cg"`` (Warp-kernel block-Jacobi PCG, no joints).
+symmetric mode, or "superlu" = default COLAMD), ``"cg"`` (Warp-kernel block-Jacobi PCG, no joints) and
+``"minres"`` (Warp-kernel preconditioned MINRES on the KKT system: hard incompressibility on the device,
+no joints; :mod:`~warpskin.dynamics.minres`).
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from .attachments import AttachmentMixin
 from .forces import ForcesMixin
 from .joints import JointsMixin
 from .linear_solve import LinearSolveMixin, StepSystem
+from .minres import minres_refusal
 from .rigid import quat_exp, quat_mul, quat_to_matrix
 from .step_constraints import ConstraintMixin
 
@@ -71,7 +74,11 @@ class ImplicitEulerSolver(AssemblyMixin, AttachmentMixin, ForcesMixin, JointsMix
         has_incomp = any(np.any(c) for c in (model.element_incomp or []))
         if has_incomp and linear_solver == "cg":
             raise InputError("hard incompressibility makes the step a saddle-point (KKT) system, which the CG solver "
-                             "does not handle; use linear_solver='direct'")
+                             "does not handle; use linear_solver='minres' (device) or 'direct'")
+        if linear_solver == "minres":
+            why = minres_refusal(model, assembly=assembly, refactor_every=refactor_every, kkt_reuse=kkt_reuse)
+            if why:
+                raise InputError(why)
         if (has_incomp or self.theta != 1.0) and assembly != "host":
             raise InputError("assembly='device' supports only backward Euler without hard incompressibility; "
                              "use assembly='host'")
@@ -82,8 +89,8 @@ class ImplicitEulerSolver(AssemblyMixin, AttachmentMixin, ForcesMixin, JointsMix
             # a frozen matrix would also freeze the volume constraints: reuse the factorisation instead, as the
             # preconditioner of an exact (GMRES) solve of each step's own KKT system
             kkt_reuse, refactor_every = max(int(kkt_reuse), int(refactor_every)), 1
-        if linear_solver not in ("direct", "cg"):
-            raise InputError(f"linear_solver must be 'direct' or 'cg', got {linear_solver!r}")
+        if linear_solver not in ("direct", "cg", "minres"):
+            raise InputError(f"linear_solver must be 'direct', 'cg' or 'minres', got {linear_solver!r}")
         if direct_method not in ("splu-sym", "superlu"):
             raise InputError(f"direct_method must be 'splu-sym' or 'superlu', got {direct_method!r}")
         if newton_iterations < 1:
