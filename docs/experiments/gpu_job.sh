@@ -12,6 +12,9 @@
 #                             per phase (tongue + contact, walls, liquid, record); SWALLOW_LIMIT (s), SWALLOW_T (s)
 #   bench                     skinning at 1e6, 4.2e6, 1.68e7 vertices; SPH neighbours, sub-step, both bolus solvers
 #   benchfull                 FEM elements and PCG steps, acoustics, the per-kernel SPH profile of both solvers
+#   minres                    docs/experiments/minres_tongue.py: the tongue's saddle-point step (hard
+#                             incompressibility), Warp MINRES on cuda:0 next to the host direct KKT solve,
+#                             iterations and ms per step, MINRES_STEPS steps (default 20) -> $OUT/minres.json
 set -u
 export PYTHONPATH=$PWD/.gpu/site PYTHONUNBUFFERED=1 WARP_CACHE_PATH=/tmp/warpcache
 python3 -m pip install -q --no-deps --no-build-isolation -e . > $OUT/pip.log 2>&1 || { cat $OUT/pip.log; exit 1; }
@@ -27,6 +30,10 @@ benchfull)
   timeout 90 warpskin bench fem --device cuda:0 --json > $OUT/fem.json 2> $OUT/fem.err
   timeout 45 warpskin bench acoustics --device cuda:0 --json --airway $D > $OUT/acoustics.json 2> $OUT/acoustics.err
   ( timeout 50 python3 docs/experiments/sph_profile.py cuda:0 0.01 wcsph; timeout 50 python3 docs/experiments/sph_profile.py cuda:0 0.01 dfsph ) > $OUT/sph_profile.txt 2>&1
+  ;;
+minres)
+  timeout ${MINRES_LIMIT:-300} python3 docs/experiments/minres_tongue.py cuda:0 $D ${MINRES_STEPS:-20} > $OUT/minres.json 2> $OUT/minres.err
+  echo "minres rc=$?"; tail -c 1500 $OUT/minres.err; head -c 800 $OUT/minres.json
   ;;
 swallow|swallow_dfsph)
   solver=wcsph; [ "$mode" = swallow_dfsph ] && solver=dfsph
