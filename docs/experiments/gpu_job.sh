@@ -7,6 +7,7 @@
 # Then, after gpu-warp's three calls (the third unpacks Warp into .gpu/site), while the machine is warm:
 #   run(carry=[".gpujob"], command="bash docs/experiments/gpu_job.sh swallow bench")
 #   run(carry=[".gpujob"], command="bash docs/experiments/gpu_job.sh swallow_dfsph benchfull")
+#   run(carry=[".gpujob"], command="bash docs/experiments/gpu_job.sh minres")
 # Each MODE writes JSON (and its stderr) under $OUT:
 #   swallow | swallow_dfsph   docs/experiments/swallow_profile.py: the 1 s swallow at the paper's resolution,
 #                             per phase (tongue + contact, walls, liquid, record); SWALLOW_LIMIT (s), SWALLOW_T (s)
