@@ -98,3 +98,20 @@ for dname, Dp in (("diag(A)", sp.diags(1.0 / A.diagonal())), ("3x3 blocks D", Di
             res = np.linalg.norm(K @ x - b) / np.linalg.norm(b)
             print(f"{dname:13s} {sname:8s} {dt.__name__:8s} iterations {it:5d}  |du|/|u| {eu:.1e}  "
                   f"|dλ|/|λ| {el:.1e}  |b-Kx|/|b| {res:.1e}")
+
+# the constraint block as k damped Jacobi-Richardson sweeps on S = G̃ D⁻¹ G̃ᵀ + εI from zero (a fixed odd-degree
+# polynomial in D_S⁻¹S: SPD for odd k), ω relative to λmax(D_S⁻¹S); k = 1, ω = 1 is the block used
+Sm = (G @ Dinv @ G.T - reg).tocsr()
+ds = 1.0 / Sm.diagonal()
+lmax = abs(spla.eigs(sp.diags(ds) @ Sm, k=1, which="LM", return_eigenvectors=False)[0])
+print(f"λmax(D_S⁻¹ S) = {lmax:.3f}")
+for k in (1, 3, 5):
+    for om in (1.0, 1.5 / lmax, 1.0 / lmax):
+        def Ps(v, k=k, om=om):
+            z = om * ds * v
+            for _ in range(k - 1):
+                z = z + om * ds * (v - Sm @ z)
+            return z
+        x, it = minres(lambda v, Ps=Ps: np.concatenate([Dinv @ v[:n], Ps(v[n:])]))
+        print(f"3x3 blocks D  Richardson k={k} ω={om:.3f}  iterations {it:5d}  "
+              f"|du|/|u| {np.linalg.norm(x[:n] - ref[:n]) / np.linalg.norm(ref[:n]):.1e}")
