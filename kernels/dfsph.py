@@ -7,7 +7,8 @@ kernels these read.
 
 import warp as wp
 
-from .sph import NeighborList, fluid_neighbor, kernel_grad, separation, wall_neighbor
+from .neighbor_lists import NeighborList, fluid_neighbor, separation, wall_neighbor
+from .sph import kernel_grad
 
 
 # --------------------------------------------------------------------------------------------------
@@ -27,7 +28,7 @@ def dfsph_alpha(
 ):
     """α_i = ρ_i / (|Σ_j m∇W_ij + Σ_b ψ_b∇W_ib|² + Σ_j |m∇W_ij|²) (m⁵/kg)."""
     t = wp.tid()
-    i = wp.hash_grid_point_id(nl.grid, t)
+    i = nl.order[t]
     xi = x[i]
     gsum = wp.vec3(0.0)
     g2 = float(0.0)
@@ -63,7 +64,7 @@ def density_rate(
 ):
     """Dρ_i/Dt = Σ_j m (v_i − v_j)·∇W_ij + Σ_b ψ_b (v_i − v_b)·∇W_ib (kg/m³/s)."""
     t = wp.tid()
-    i = wp.hash_grid_point_id(nl.grid, t)
+    i = nl.order[t]
     xi = x[i]
     vi = v[i]
     r_ = float(0.0)
@@ -168,7 +169,7 @@ def dfsph_correct_velocity(
 ):
     """v_i −= dt (Σ_j m (κ_i/ρ_i + κ_j/ρ_j) ∇W_ij + Σ_b ψ_b (κ_i/ρ_i) ∇W_ib) (m/s)."""
     t = wp.tid()
-    i = wp.hash_grid_point_id(nl.grid, t)
+    i = nl.order[t]
     xi = x[i]
     ki = kappa[i] / rho[i]
     dv = wp.vec3(0.0)
@@ -212,7 +213,7 @@ def dfsph_gradients_alpha(
     """gf = ∇W (1/m⁴) of the listed fluid pairs; wall_grad = G_i (kg/m⁴), wall_rate = c_i (kg/m³/s);
     α_i of :func:`dfsph_alpha`."""
     t = wp.tid()
-    i = wp.hash_grid_point_id(nl.grid, t)
+    i = nl.order[t]
     xi = x[i]
     gsum = wp.vec3(0.0)
     g2 = float(0.0)
@@ -262,7 +263,7 @@ def density_rate_stiffness_stored(
     """:func:`density_rate` from the stored gradients and sums, and :func:`dfsph_stiffness` of the
     same particle in the same pass (err[0] summed in row order)."""
     t = wp.tid()
-    i = wp.hash_grid_point_id(nl.grid, t)
+    i = nl.order[t]
     vi = v[i]
     r_ = float(0.0)
     for k in range(nl.fluid_count[t]):
@@ -297,7 +298,7 @@ def dfsph_correct_velocity_stored(
 ):
     """:func:`dfsph_correct_velocity` from the stored gradients and G_i, and kappa_sum += κ (:func:`accumulate`)."""
     t = wp.tid()
-    i = wp.hash_grid_point_id(nl.grid, t)
+    i = nl.order[t]
     ki = kappa[i] / rho[i]
     dv = wp.vec3(0.0)
     for k in range(nl.fluid_count[t]):

@@ -3,12 +3,12 @@
 Conventions: positions in m, velocities in m/s, densities in kg/m³, pressures in Pa, accelerations
 in m/s². ``H`` is the kernel *support radius* (m): W(r) = 0 for r ≥ H. ``kind`` selects the kernel:
 0 = cubic spline (Monaghan; in support-radius form W = 8/(πH³)·{6q³−6q²+1, 2(1−q)³}), 1 = Wendland C2
-(W = 21/(2πH³)·(1−q)⁴(1+4q)), q = r/H. Neighbours come from a ``wp.HashGrid`` whose cell width is H;
-the grid returns whole cells (and hash collisions), so every grid walk checks the distance itself.
-The fluid terms do not walk the grid: once per sub-step :func:`build_neighbor_lists` writes each
-fluid particle's fluid and wall neighbours into a :class:`NeighborList` (a grid query of radius H
-visits 27 cells of about 8 particles each for some 33 neighbours, so one walk and lists for every
-term does a fraction of the distance checks), and the terms loop over those lists.
+(W = 21/(2πH³)·(1−q)⁴(1+4q)), q = r/H. The fluid terms do not walk a grid:
+once per sub-step ``build_neighbor_lists`` (``kernels/neighbor_lists.py``, from the cell-sorted grids of
+``kernels/neighbors.py``) writes each fluid particle's fluid and wall neighbours into a
+``NeighborList``, and the terms loop over those lists. The wall volumes, the wall forces and the
+probes still walk a ``wp.HashGrid`` (cell width H; it returns whole cells and hash collisions, so
+those walks check the distance themselves).
 
 Periodic domains: ``shifts`` (k,) vec3 are the image offsets to try for every query point (just
 (0,0,0) for a non-periodic domain; the 3ᵈ combinations of 0, ±L along the d periodic axes otherwise).
@@ -18,6 +18,11 @@ Boundary particles (Akinci et al. 2012) carry ψ_b = ρ0·V_b, V_b = 1/Σ_k W_bk
 """
 
 import warp as wp
+
+from .neighbor_lists import (  # noqa: F401  (the lists' kernels, re-exported for the solvers)
+    NeighborList, build_neighbor_lists, build_neighbor_lists_tiled, fluid_neighbor, lists_stale, max_displacement,
+    separation, wall_neighbor,
+)
 
 PI = wp.constant(3.14159265358979)
 
@@ -113,204 +118,6 @@ def list_neighbors(
             if wp.length(xs - points[j]) < radius:
                 ids[c] = j
                 c += 1
-
-
-# --------------------------------------------------------------------------------------------------
-# per-sub-step neighbour lists of the fluid particles (built from the hash grids, read by every term)
-# --------------------------------------------------------------------------------------------------
-@wp.struct
-class NeighborList:
-    """Fluid and wall neighbour lists of the n fluid particles, one row per particle in the fluid
-    hash grid's cell order: row r belongs to particle ``wp.hash_grid_point_id(grid, r)``, so the
-    threads of a warp walk rows of nearby particles. Slot k of row r of the fluid list is
-    ``fluid[r * f_row + k * f_slot]`` (CUDA: f_row = 1, f_slot = n, so a warp reads one contiguous
-    run per slot; CPU: f_row = capacity, f_slot = 1), likewise for the wall list. Counts are clamped
-    to the capacities; the true largest counts go to a separate ``peak`` array. ``period`` (m) gives
-    the minimum-image separation on periodic axes (0 = not periodic)."""
-
-    grid: wp.uint64
-    fluid: wp.array(dtype=wp.int32)
-    fluid_count: wp.array(dtype=wp.int32)
-    wall: wp.array(dtype=wp.int32)
-    wall_count: wp.array(dtype=wp.int32)
-    f_row: int
-    f_slot: int
-    f_cap: int
-    w_row: int
-    w_slot: int
-    w_cap: int
-    period: wp.vec3
-
-
-@wp.func
-def separation(xi: wp.vec3, xj: wp.vec3, period: wp.vec3):
-    """x_i − x_j (m), as the nearest periodic image on the axes with period L > 0 (needs L > 2H)."""
-    d = xi - xj
-    for k in range(3):
-        if period[k] > 0.0:
-            d[k] = d[k] - period[k] * wp.round(d[k] / period[k])
-    return d
-
-
-@wp.func
-def fluid_neighbor(nl: NeighborList, r: int, k: int):
-    return nl.fluid[r * nl.f_row + k * nl.f_slot]
-
-
-@wp.func
-def wall_neighbor(nl: NeighborList, r: int, k: int):
-    return nl.wall[r * nl.w_row + k * nl.w_slot]
-
-
-@wp.func
-def list_candidates(
-    nl: NeighborList,
-    grid: wp.uint64,
-    centre: wp.vec3,
-    reach: float,
-    xs: wp.vec3,
-    points: wp.array(dtype=wp.vec3),
-    skip: int,
-    radius: float,
-    r: int,
-    k: int,
-    write: int,
-    wall: int,
-):
-    """Walk the grid cells of a query (centre, reach) and count the points nearer than ``radius``
-    to xs (m), leaving out index ``skip``; with write = 1, store them in row r of the wall (wall = 1)
-    or fluid list from slot k on (slots past the capacity are only counted). Returns k + the count."""
-    q = wp.hash_grid_query(grid, centre, reach)
-    j = int(0)
-    while wp.hash_grid_query_next(q, j):
-        if j != skip:
-            if wp.length(xs - points[j]) < radius:
-                if write != 0:
-                    if wall != 0:
-                        if k < nl.w_cap:
-                            nl.wall[r * nl.w_row + k * nl.w_slot] = j
-                    elif k < nl.f_cap:
-                        nl.fluid[r * nl.f_row + k * nl.f_slot] = j
-                k += 1
-    return k
-
-
-@wp.func
-def cell_centre(xs: wp.vec3, cell: int, width: float):
-    """Centre (m) of the grid cell at offset (cell // 9 − 1, cell // 3 % 3 − 1, cell % 3 − 1) from the
-    cell of ``width`` m holding xs; a query there of reach width/4 visits that cell only."""
-    o = wp.vec3(float(cell // 9 - 1), float((cell // 3) % 3 - 1), float(cell % 3 - 1))
-    base = wp.vec3(wp.floor(xs[0] / width), wp.floor(xs[1] / width), wp.floor(xs[2] / width))
-    return (base + o + wp.vec3(0.5)) * width
-
-
-@wp.func
-def store_counts(nl: NeighborList, r: int, nf: int, nw: int, peak: wp.array(dtype=wp.int32)):
-    nl.fluid_count[r] = wp.min(nf, nl.f_cap)
-    nl.wall_count[r] = wp.min(nw, nl.w_cap)
-    wp.atomic_max(peak, 0, nf)
-    wp.atomic_max(peak, 1, nw)
-
-
-@wp.kernel
-def build_neighbor_lists(
-    nl: NeighborList,
-    x: wp.array(dtype=wp.vec3),
-    bgrid: wp.uint64,
-    xb: wp.array(dtype=wp.vec3),
-    nb: int,
-    radius: float,
-    shifts: wp.array(dtype=wp.vec3),
-    peak: wp.array(dtype=wp.int32),
-):
-    """Row r: the fluid particles j ≠ i and the boundary particles b with |x_i + s − x_j| < radius
-    (m) under some image shift s (both hash grids built on the current positions, cell width
-    ``radius``). Only the first f_cap / w_cap are stored; peak[0], peak[1] = max over rows of the
-    true counts. One thread per row (the CPU's build)."""
-    r = wp.tid()
-    i = wp.hash_grid_point_id(nl.grid, r)
-    cf = int(0)
-    cb = int(0)
-    for s in range(shifts.shape[0]):
-        xs = x[i] + shifts[s]
-        cf = list_candidates(nl, nl.grid, xs, radius, xs, x, i, radius, r, cf, 1, 0)
-        if nb > 0:
-            cb = list_candidates(nl, bgrid, xs, radius, xs, xb, -1, radius, r, cb, 1, 1)
-    store_counts(nl, r, cf, cb, peak)
-
-
-@wp.kernel
-def build_neighbor_lists_tiled(
-    nl: NeighborList,
-    x: wp.array(dtype=wp.vec3),
-    bgrid: wp.uint64,
-    xb: wp.array(dtype=wp.vec3),
-    nb: int,
-    radius: float,
-    shifts: wp.array(dtype=wp.vec3),
-    peak: wp.array(dtype=wp.int32),
-):
-    """The lists of :func:`build_neighbor_lists`, one thread block per row (CUDA's build): the lanes
-    share out the 27 cells around the particle (times the image shifts), count their candidates,
-    take their offsets from a block-wide exclusive scan, and write them (a second walk of their
-    cells), so a row is filled in cell order whatever the block size (the CPU runs blocks of one
-    lane). Launch with ``wp.launch_tiled``."""
-    r, lane = wp.tid()
-    lanes = wp.block_dim()
-    i = wp.hash_grid_point_id(nl.grid, r)
-    cells = 27 * shifts.shape[0]
-    q = 0.25 * radius
-    cf = int(0)
-    cb = int(0)
-    c = lane
-    while c < cells:
-        xs = x[i] + shifts[c // 27]
-        centre = cell_centre(xs, c % 27, radius)
-        cf = list_candidates(nl, nl.grid, centre, q, xs, x, i, radius, r, cf, 0, 0)
-        if nb > 0:
-            cb = list_candidates(nl, bgrid, centre, q, xs, xb, -1, radius, r, cb, 0, 1)
-        c += lanes
-    tf = wp.tile(cf)
-    tb = wp.tile(cb)
-    kf = wp.untile(wp.tile_scan_exclusive(tf))
-    kb = wp.untile(wp.tile_scan_exclusive(tb))
-    nf = wp.tile_sum(tf)[0]
-    nw = wp.tile_sum(tb)[0]
-    c = lane
-    while c < cells:
-        xs = x[i] + shifts[c // 27]
-        centre = cell_centre(xs, c % 27, radius)
-        kf = list_candidates(nl, nl.grid, centre, q, xs, x, i, radius, r, kf, 1, 0)
-        if nb > 0:
-            kb = list_candidates(nl, bgrid, centre, q, xs, xb, -1, radius, r, kb, 1, 1)
-        c += lanes
-    if lane == 0:
-        store_counts(nl, r, nf, nw, peak)
-
-
-@wp.kernel
-def max_displacement(x: wp.array(dtype=wp.vec3), x_ref: wp.array(dtype=wp.vec3), slot: int,
-                     out: wp.array(dtype=float)):
-    """out[slot] = max(out[slot], |x_i − x_ref_i|) (m): how far points moved since the lists were built."""
-    i = wp.tid()
-    wp.atomic_max(out, slot, wp.length(x[i] - x_ref[i]))
-
-
-@wp.kernel
-def lists_stale(moved: wp.array(dtype=float), skin: float, rebuild: wp.array(dtype=wp.int32)):
-    """rebuild[0] = 1 (kept if already set) once lists built with radius H + skin can miss a pair
-    nearer than H: a fluid pair can close by 2·max fluid move, a fluid–wall pair by max fluid move
-    + max wall move (moved[0], moved[1], m). Launched with dim 1."""
-    a = moved[0]
-    if a + wp.max(a, moved[1]) >= skin:
-        rebuild[0] = 1
-
-
-@wp.kernel
-def neighbor_list_rows(grid: wp.uint64, particle: wp.array(dtype=wp.int32)):
-    """particle[r] = the fluid particle whose neighbours are in row r of a NeighborList."""
-    r = wp.tid()
-    particle[r] = wp.hash_grid_point_id(grid, r)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -437,7 +244,7 @@ def fluid_density(
 ):
     """ρ_i = m W(0) + Σ_j m W_ij + Σ_b ψ_b W_ib (kg/m³) over the neighbour lists."""
     t = wp.tid()
-    i = wp.hash_grid_point_id(nl.grid, t)
+    i = nl.order[t]
     xi = x[i]
     r_ = mass * kernel_w(0.0, H, kind)
     for k in range(nl.fluid_count[t]):
@@ -508,7 +315,7 @@ def viscosity_accel(
 
     μ the dynamic viscosity (Pa·s), h = H/2, v_b the wall velocity; μ_w = 0 gives a free-slip wall."""
     t = wp.tid()
-    i = wp.hash_grid_point_id(nl.grid, t)
+    i = nl.order[t]
     xi = x[i]
     vi = v[i]
     ri = rho[i]
@@ -553,7 +360,7 @@ def pressure_viscosity_accel(
     :func:`viscosity_accel`, bit for bit). The boundary pressure term is Akinci et al. 2012's (the
     wall takes the fluid particle's own pressure). μ = 0 and μ_wall = 0 skip the viscous terms."""
     t = wp.tid()
-    i = wp.hash_grid_point_id(nl.grid, t)
+    i = nl.order[t]
     xi = x[i]
     vi = v[i]
     ri = rho[i]
@@ -594,7 +401,7 @@ def xsph_velocity(
 ):
     """XSPH (Monaghan 1989) advection velocity v̂_i = v_i + ε Σ_j 2m/(ρ_i+ρ_j) (v_j − v_i) W_ij (m/s)."""
     t = wp.tid()
-    i = wp.hash_grid_point_id(nl.grid, t)
+    i = nl.order[t]
     xi = x[i]
     vi = v[i]
     dv = wp.vec3(0.0)

@@ -2,9 +2,11 @@
 
 Cases (each beside a SciPy/NumPy reference in the same process):
 
-- ``neighbours``: build a wp.HashGrid over n jittered lattice points (spacing dx) and count, for
-  every point, the points within H = 2dx (distance-checked); scipy.spatial.cKDTree builds its tree
-  and answers the same query (query_ball_point, return_length). The counts are compared.
+- ``neighbours``: build the cell-sorted grid (``NeighborGrid``) over n jittered lattice points
+  (spacing dx) and count, for every point, the points within H = 2dx (distance-checked);
+  scipy.spatial.cKDTree builds its tree and answers the same query (query_ball_point,
+  return_length). The counts are compared, and the grid's pair set (``lists``) with cKDTree's
+  ``query_pairs``; the previous search (wp.HashGrid build + walk) is timed beside them.
 - ``step``: one WCSPH sub-step (grid build, density, Tait pressure, pressure and viscous
   accelerations, integration, mesh guard) of n particles in a closed box with Akinci walls; on CUDA
   ``--substeps`` sub-steps replay as the solver's CUDA graphs (chunks of 1, 2, 4 … 64). Reference: a vectorised NumPy step of the
@@ -17,6 +19,7 @@ Cases (each beside a SciPy/NumPy reference in the same process):
 from __future__ import annotations
 
 import math
+import sys
 import time
 
 import numpy as np
@@ -44,6 +47,14 @@ def _lattice(n, dx, rng):
     return x + rng.uniform(-0.1 * dx, 0.1 * dx, x.shape)
 
 
+def pair_codes_from_lists(offsets, ids, n):
+    """The unordered pairs (i < j) of CSR neighbour lists as sorted int64 codes i·n + j."""
+    row = np.repeat(np.arange(n, dtype=np.int64), np.diff(offsets))
+    j = ids.astype(np.int64)
+    keep = row < j
+    return np.sort(row[keep] * n + j[keep])
+
+
 def _neighbours(wp, device, n, repeat, sync):
     from scipy.spatial import cKDTree
 
@@ -55,13 +66,18 @@ def _neighbours(wp, device, n, repeat, sync):
     x = _lattice(n, dx, rng).astype(np.float32)
     pts = wp.array(x, dtype=wp.vec3, device=device)
     grid = NeighborGrid(pts, H, device=device)
-    out = {"c": wp.zeros(len(x), dtype=wp.int32, device=device)}
+    out = {"c": wp.zeros(len(x), dtype=wp.int32, device=device), "h": wp.zeros(len(x), dtype=wp.int32, device=device)}
 
     def run():
         grid.build()
         grid.counts(pts, out=out["c"])
 
+    def run_hash():  # the previous search: wp.HashGrid build + a 27-cell walk per point
+        grid.grid.build(pts, H)
+        grid.hash_grid_counts(pts, out=out["h"])
+
     t_warp = best_time(run, repeat=repeat, sync=sync)
+    t_hash = best_time(run_hash, repeat=repeat, sync=sync)
     counts = out["c"].numpy()
     xd = x.astype(np.float64)
 
@@ -72,14 +88,43 @@ def _neighbours(wp, device, n, repeat, sync):
     t_ref = best_time(ref, repeat=max(1, min(repeat, 3)))
     mismatch = int((counts != out["r"]).sum())
     pairs = int(counts.sum())
+    # the pair sets (untimed): the grid's lists against cKDTree's pairs
+    offsets, ids = grid.lists(pts)
+    mine = pair_codes_from_lists(offsets, ids, len(x))
+    ref_pairs = cKDTree(xd).query_pairs(H * (1 - 1e-7), output_type="ndarray").astype(np.int64)
+    theirs = np.sort(ref_pairs.min(1) * len(x) + ref_pairs.max(1))
+    pair_mismatch = int(len(np.setxor1d(mine, theirs, assume_unique=True))) if len(mine) == len(np.unique(mine)) \
+        else -1  # -1: a pair listed twice
     row = {"case": "neighbours", "n": len(x), "neighbours_mean": pairs / len(x), "warp_ms": t_warp * 1e3,
            "scipy_ms": t_ref * 1e3, "speedup": t_ref / t_warp, "Mpoints_per_s": len(x) / t_warp / 1e6,
-           "count_mismatch": mismatch}
+           "hashgrid_ms": t_hash * 1e3, "count_mismatch": mismatch, "pair_mismatch": pair_mismatch,
+           "hashgrid_count_mismatch": int((out["h"].numpy() != out["r"]).sum())}
+    # the answer check: float32 ties at the cut-off may differ from cKDTree's float64 (seen on CUDA:
+    # 4 of 10⁶ counts), nothing more; a failed check makes the benchmark's exit status 1
+    tol = max(0, int(1e-5 * len(x)))
+    row["check"] = "ok" if (mismatch <= tol and 0 <= pair_mismatch <= 2 * tol) else \
+        f"FAIL: {mismatch} counts and {pair_mismatch} pairs differ from cKDTree (allowed {tol}, {2 * tol})"
+    if not wp.get_device(device).is_cuda:  # a shared CPU: its time (one thread each) beside the wall time
+        row["warp_cpu_ms"] = best_cpu_time(run, repeat) * 1e3
+        row["scipy_cpu_ms"] = best_cpu_time(ref, max(1, min(repeat, 3))) * 1e3
+        row["speedup_cpu"] = row["scipy_cpu_ms"] / row["warp_cpu_ms"]
     peak = peak_bandwidth(device)
     if peak:
         # bytes: positions read by the build (12 B) and by every candidate pair (12 B), counts written (4 B)
         row["bw_fraction"] = (len(x) * 16 + pairs * 12) / t_warp / peak
     return row
+
+
+def best_cpu_time(fn, repeat: int) -> float:
+    """Best CPU time (s) of this thread for ``fn()`` over ``repeat`` runs (the CPU device runs
+    kernels on the calling thread), after one warm-up."""
+    fn()
+    best = float("inf")
+    for _ in range(max(1, repeat)):
+        t0 = time.thread_time()
+        fn()
+        best = min(best, time.thread_time() - t0)
+    return best
 
 
 def _numpy_step(x, v, mass, p, pairs_fn):
@@ -215,4 +260,7 @@ def main(args) -> int:
             keys += [k for k in r if k not in keys]
         rows = [{k: ("" if r.get(k) is None else r[k]) for k in keys} for r in rows]
     print_results("sph", rows, machine_info(device), as_json=args.json)
-    return 0
+    failed = [r for r in rows if str(r.get("check", "ok")).startswith("FAIL")]
+    for r in failed:
+        print(f"sph benchmark: {r['case']} n={r['n']}: {r['check']}", file=sys.stderr)
+    return 1 if failed else 0

@@ -1,5 +1,5 @@
-"""Fixed-radius neighbour search on a ``wp.HashGrid`` (cell width = search radius, distances checked),
-optionally periodic along some axes."""
+"""Fixed-radius neighbour search on a cell-sorted grid (cell width = search radius, distances checked;
+``kernels/neighbors.py``), optionally periodic along some axes, and the solvers' per-sub-step lists."""
 
 from __future__ import annotations
 
@@ -22,72 +22,184 @@ def periodic_shifts(period=None) -> np.ndarray:
     return np.array(list(itertools.product(*choices)), dtype=np.float32)
 
 
+def sqrt_threshold(radius: float) -> float:
+    """The float32 t with fl(√s) < radius ⇔ s < t for every float32 s ≥ 0 (correctly rounded √ is
+    monotone, so {s : fl(√s) < r} is {s < t}; t is the least s with fl(√s) ≥ r), as a float (m²)."""
+    r = np.float32(radius)
+    t = np.float32(r) * np.float32(r)
+    while np.sqrt(t) >= r:  # walk down while √t already reaches r
+        t = np.nextafter(t, np.float32(0))
+    while np.sqrt(t) < r:  # then up to the first s whose √ reaches r
+        t = np.nextafter(t, np.float32(np.inf))
+    return float(t)
+
+
 def grid_dim(n: int) -> int:
-    """Hash-table size per axis for n points (the table is periodic; this only sizes it)."""
+    """wp.HashGrid table size per axis for n points (the table is periodic; this only sizes it)."""
     return 32 if n < 4000 else 64 if n < 100_000 else 128
 
 
+def table_dim(n: int, k: int) -> int:
+    """Cell-grid bucket table size along x and y for n points: about 4n buckets of the cell width
+    in all (a cloud wider than the table only shares buckets: more candidates, the same answers),
+    at least 2k + 1, at most 128 (z gets as many cells per radius more)."""
+    return int(min(128, max(2 * k + 1, np.ceil((4.0 * max(n, 1)) ** (1.0 / 3.0)))))
+
+
 class NeighborGrid:
-    """A hash grid over ``points`` (a wp.array of vec3) for queries of radius ``radius`` (m).
+    """A cell-sorted grid over ``points`` (a wp.array of n vec3, m) for queries of radius ``radius``
+    (m), in cells of width radius / ``cells_per_radius`` (see ``kernels.neighbors``: a query walks
+    the columns of cells within the radius, each a contiguous run of sorted positions trimmed to
+    the sphere's section).
 
     ``build()`` re-bins the current content of ``points``; ``counts(queries)`` and ``lists(queries)``
     return, for each query point, the number / indices of points strictly nearer than ``radius``
-    (a query point that is also in ``points`` finds itself)."""
+    (a query point that is also in ``points`` finds itself), under every image shift of ``period``.
 
-    def __init__(self, points, radius: float, *, period=None, device=None):
+    ``stable``: sort with a stable radix sort (bucket order, then point index: the CUDA default, so
+    results are reproducible there) instead of the counting sort's atomic ranks (in index order on
+    the CPU, whose launches are sequential: the CPU default). ``half_shell``: ``counts(points)``
+    of the grid's own points, non-periodic, examines each pair once (the CPU default; CUDA counts
+    every pair from both sides, without atomics). ``hash_grid``: also keep a ``wp.HashGrid``
+    (``self.grid``) built with it, for the kernels that walk one (wall volumes, wall forces, probes)."""
+
+    def __init__(self, points, radius: float, *, period=None, device=None, stable: bool | None = None,
+                 half_shell: bool | None = None, hash_grid: bool = True, cells_per_radius: int = 1,
+                 z_cells_per_radius: int = 2):
         from ..device import init_warp
+        from ..kernels import neighbors as KN
 
         self.wp = wp = init_warp()
+        self.KN = KN
         if not radius > 0:
             raise InputError(f"NeighborGrid: radius must be positive (got {radius})")
         self.device = wp.get_device(device) if device is not None else points.device
         self.points = points
+        self.n = n = len(points)
         self.radius = float(radius)
-        d = grid_dim(len(points))
-        self.grid = wp.HashGrid(d, d, d, device=self.device)
-        self.grid.reserve(max(1, len(points)))
-        self.shifts = wp.array(periodic_shifts(period), dtype=wp.vec3, device=self.device)
+        self.periodic = period is not None and bool(np.any(np.asarray(period, dtype=np.float64) > 0))
+        self.k, self.kz = int(cells_per_radius), int(z_cells_per_radius)
+        if self.k < 1 or self.kz < 1:
+            raise InputError(f"NeighborGrid: cells_per_radius and z_cells_per_radius must be ≥ 1 "
+                             f"(got {cells_per_radius}, {z_cells_per_radius})")
+        d = table_dim(n, self.k)
+        self.dims = (d, d, max(d * self.kz // self.k, 2 * self.kz + 1))
+        self.stable = self.device.is_cuda if stable is None else bool(stable)
+        self.half_shell = (not self.device.is_cuda) if half_shell is None else bool(half_shell)
+        dev = self.device
+        g = KN.CellGrid()
+        g.radius = self.radius
+        g.inv_width = self.k / self.radius
+        g.inv_wz = self.kz / self.radius
+        g.t2 = sqrt_threshold(self.radius)
+        g.k, g.kz = self.k, self.kz
+        g.nx, g.ny, g.nz = self.dims
+        ncell = int(np.prod(self.dims))
+        g.start = wp.zeros(ncell + 1, dtype=wp.int32, device=dev)
+        g.order = wp.zeros(max(1, n), dtype=wp.int32, device=dev)
+        g.x = wp.zeros(max(1, n), dtype=wp.vec3, device=dev)
+        self.cells = g
+        self._bucket_counts = wp.zeros(ncell + 1, dtype=wp.int32, device=dev)
+        self._rank = wp.zeros(max(1, n), dtype=wp.int32, device=dev)
+        self._end_bit = max(1, int(ncell).bit_length())
+        if self.stable:  # radix-sort scratch: keys and values need 2n entries
+            self._key = wp.zeros(max(2, 2 * n), dtype=wp.int32, device=dev)
+            self._value = wp.zeros(max(2, 2 * n), dtype=wp.int32, device=dev)
+        else:
+            self._key = wp.zeros(max(1, n), dtype=wp.int32, device=dev)
+        self._scan_temp = None
+        if dev.is_cuda:  # a caller-owned scan buffer keeps the build capturable in a CUDA graph
+            size = wp.utils.array_scan_temp_storage_size(ncell + 1, wp.int32, device=dev)
+            self._scan_temp = wp.zeros(max(1, size), dtype=wp.uint8, device=dev)
+        self._slot_counts = None
+        self.grid = None
+        if hash_grid:
+            dh = grid_dim(n)
+            self.grid = wp.HashGrid(dh, dh, dh, device=dev)
+            self.grid.reserve(max(1, n))
+        self.shifts = wp.array(periodic_shifts(period), dtype=wp.vec3, device=dev)
 
     def build(self):
-        self.grid.build(self.points, self.radius)
+        """Bin the current ``points`` (and rebuild the hash grid, if kept)."""
+        wp, KN, g, n, dev = self.wp, self.KN, self.cells, self.n, self.device
+        if n:
+            self._bucket_counts.zero_()
+            wp.launch(KN.grid_bin, dim=n, inputs=[g, self.points], outputs=[self._key, self._rank, self._bucket_counts],
+                      device=dev)
+            if self._scan_temp is not None:
+                wp.utils.array_scan(self._bucket_counts, g.start, inclusive=False, temp_storage=self._scan_temp)
+            else:
+                wp.utils.array_scan(self._bucket_counts, g.start, inclusive=False)
+            if self.stable:
+                wp.launch(KN.iota, dim=n, outputs=[self._value], device=dev)
+                wp.utils.radix_sort_pairs(self._key, self._value, n, end_bit=self._end_bit)
+                wp.launch(KN.grid_gather_sorted, dim=n, inputs=[g, self.points, self._value], device=dev)
+            else:
+                wp.launch(KN.grid_scatter, dim=n, inputs=[g, self.points, self._key, self._rank], device=dev)
+        if self.grid is not None:
+            self.grid.build(self.points, self.radius)
 
     def counts(self, queries, out=None):
         """Neighbour count per query (wp.array of int32; written into ``out`` if given)."""
-        wp = self.wp
-        from ..kernels import sph as K
-
+        wp, KN, dev = self.wp, self.KN, self.device
         if out is None:
-            out = wp.zeros(len(queries), dtype=wp.int32, device=self.device)
-        wp.launch(
-            K.count_neighbors, dim=len(queries),
-            inputs=[self.grid.id, self.points, queries, self.radius, self.shifts], outputs=[out], device=self.device,
-        )
+            out = wp.zeros(len(queries), dtype=wp.int32, device=dev)
+        if len(queries) == 0:
+            return out
+        if self.half_shell and queries is self.points and not self.periodic:
+            if self._slot_counts is None:
+                self._slot_counts = wp.zeros(max(1, self.n), dtype=wp.int32, device=dev)
+            self._slot_counts.zero_()
+            wp.launch(KN.grid_count_self_half, dim=self.n, inputs=[self.cells],
+                      outputs=[self._slot_counts], device=dev)
+            wp.launch(KN.grid_unsort_counts, dim=self.n, inputs=[self.cells, self._slot_counts], outputs=[out],
+                      device=dev)
+        else:
+            wp.launch(KN.grid_count, dim=len(queries), inputs=[self.cells, queries, self.shifts],
+                      outputs=[out], device=dev)
         return out
 
     def lists(self, queries):
-        """CSR neighbour lists: (offsets (nq+1,) int64 NumPy, ids (offsets[-1],) int32 NumPy)."""
+        """CSR neighbour lists: (offsets (nq+1,) int64 NumPy, ids (offsets[-1],) int32 NumPy), each
+        query's ids in slot order."""
+        wp, KN, dev = self.wp, self.KN, self.device
+        c = np.zeros(len(queries), np.int32)
+        if len(queries):
+            cw = wp.zeros(len(queries), dtype=wp.int32, device=dev)
+            wp.launch(KN.grid_count, dim=len(queries), inputs=[self.cells, queries, self.shifts],
+                      outputs=[cw], device=dev)
+            c = cw.numpy()
+        offsets = np.zeros(len(c) + 1, np.int64)
+        np.cumsum(c, out=offsets[1:])
+        ids = wp.zeros(max(1, int(offsets[-1])), dtype=wp.int32, device=dev)
+        if len(queries):
+            off = wp.array(offsets[:-1].astype(np.int32), dtype=wp.int32, device=dev)
+            wp.launch(KN.grid_list, dim=len(queries), inputs=[self.cells, queries, self.shifts, off],
+                      outputs=[ids], device=dev)
+        return offsets, ids.numpy()[: offsets[-1]]
+
+    def hash_grid_counts(self, queries, out=None):
+        """The same counts from a walk of the ``wp.HashGrid`` (the previous search; kept for
+        comparison in the benchmark)."""
         wp = self.wp
         from ..kernels import sph as K
 
-        c = self.counts(queries).numpy()
-        offsets = np.zeros(len(c) + 1, np.int64)
-        np.cumsum(c, out=offsets[1:])
-        ids = wp.zeros(max(1, int(offsets[-1])), dtype=wp.int32, device=self.device)
-        off = wp.array(offsets[:-1].astype(np.int32), dtype=wp.int32, device=self.device)
-        wp.launch(
-            K.list_neighbors, dim=len(queries),
-            inputs=[self.grid.id, self.points, queries, self.radius, self.shifts, off], outputs=[ids],
-            device=self.device,
-        )
-        return offsets, ids.numpy()[: offsets[-1]]
+        if self.grid is None:
+            raise InputError("NeighborGrid.hash_grid_counts: this grid was made with hash_grid=False")
+        if out is None:
+            out = wp.zeros(len(queries), dtype=wp.int32, device=self.device)
+        wp.launch(K.count_neighbors, dim=len(queries),
+                  inputs=[self.grid.id, self.points, queries, self.radius, self.shifts], outputs=[out],
+                  device=self.device)
+        return out
 
 
 class NeighborLists:
-    """Per-sub-step neighbour lists of n fluid particles (see ``kernels.sph.NeighborList``): the
-    fluid particles and the wall (boundary) particles within ``radius`` (m) of each.
+    """Per-sub-step neighbour lists of n fluid particles (see ``kernels.neighbor_lists.NeighborList``):
+    the fluid particles and the wall (boundary) particles within ``radius`` (m) of each.
 
-    ``build(x, xb, nb, shifts)`` fills them from the two hash grids (both built on the current
-    positions). Capacities (neighbours per particle) start from the seeded state's counts with
+    ``build(x, xb, nb, shifts)`` fills them from the two cell grids (both built on the current
+    positions; rows in the fluid grid's slot order). Capacities (neighbours per particle) start from the seeded state's counts with
     head-room and grow between outer steps (:meth:`grow_if_needed`) when the largest count comes
     near them; a count above the capacity within one outer step is reported by :meth:`overflow`
     (the solver raises it as an error),
@@ -109,9 +221,9 @@ class NeighborLists:
         self.device = fgrid.device
         self.n = int(n)
         self.radius = float(radius)
-        if not (fgrid.radius == self.radius == bgrid.radius):
-            raise InputError(f"NeighborLists: both grids need cell width = the list radius {radius} m "
-                             f"(got {fgrid.radius}, {bgrid.radius})")
+        if not (fgrid.radius == self.radius == bgrid.radius) or fgrid.k != bgrid.k:
+            raise InputError(f"NeighborLists: both grids need radius = the list radius {radius} m and the same "
+                             f"cells per radius (got {fgrid.radius}, {bgrid.radius}; {fgrid.k}, {bgrid.k})")
         self.period = wp.vec3(*(np.zeros(3) if period is None else np.asarray(period, dtype=np.float64)))
         self.peak = wp.zeros(2, dtype=wp.int32, device=self.device)
         #: slot-major rows (coalesced on CUDA, the default there) or row-major (the CPU default)
@@ -133,7 +245,7 @@ class NeighborLists:
         dev = self.device
         n = self.n
         nl = self.K.NeighborList()
-        nl.grid = self.fgrid.grid.id
+        nl.order = self.fgrid.cells.order
         nl.fluid = wp.zeros(max(1, n * f_cap), dtype=wp.int32, device=dev)
         nl.wall = wp.zeros(max(1, n * w_cap), dtype=wp.int32, device=dev)
         nl.fluid_count = wp.zeros(n, dtype=wp.int32, device=dev)
@@ -146,9 +258,9 @@ class NeighborLists:
         self.capacity = (int(f_cap), int(w_cap))
 
     def build(self, x, xb, nb: int, shifts, block_dim: int = 256):
-        """Fill the lists from the fluid grid (over x) and the wall grid (over xb, nb particles)."""
-        self.lists.grid = self.fgrid.grid.id
-        args = dict(inputs=[self.lists, x, self.bgrid.grid.id, xb, int(nb), self.radius, shifts], outputs=[self.peak],
+        """Fill the lists from the fluid grid (built on x) and the wall grid (built on xb, nb particles)."""
+        self.lists.order = self.fgrid.cells.order
+        args = dict(inputs=[self.lists, self.fgrid.cells, self.bgrid.cells, int(nb), shifts], outputs=[self.peak],
                     device=self.device)
         if self.tiled:
             self.wp.launch_tiled(self.K.build_neighbor_lists_tiled, dim=[self.n], block_dim=32, **args)
@@ -162,9 +274,7 @@ class NeighborLists:
         if which not in ("fluid", "wall"):
             raise InputError(f"csr: which must be 'fluid' or 'wall', got {which!r}")
         nl = self.lists
-        rows = wp.zeros(self.n, dtype=wp.int32, device=self.device)
-        wp.launch(self.K.neighbor_list_rows, dim=self.n, inputs=[nl.grid], outputs=[rows], device=self.device)
-        rows = rows.numpy()
+        rows = nl.order.numpy()[: self.n]
         if which == "fluid":
             flat, count, row, slot = nl.fluid.numpy(), nl.fluid_count.numpy(), nl.f_row, nl.f_slot
         else:
