@@ -135,6 +135,72 @@ def build_neighbor_lists(
     store_counts(nl, r, cf, cb, peak)
 
 
+@wp.func
+def half_run(nl: NeighborList, g: CellGrid, xs: wp.vec3, b: int, e: int, r: int, i: int):
+    """Each slot s in [b, e) of the fluid grid nearer to xs (row r, particle i) than the radius
+    goes into both rows: its particle into row r and i into row s, at the rows' running counts
+    (``fluid_count``, zeroed before; slots past the capacity are only counted)."""
+    s = b
+    while s < e:
+        if wp.length_sq(xs - g.x[s]) < g.t2:
+            a = wp.atomic_add(nl.fluid_count, r, 1)
+            if a < nl.f_cap:
+                nl.fluid[r * nl.f_row + a * nl.f_slot] = g.order[s]
+            a = wp.atomic_add(nl.fluid_count, s, 1)
+            if a < nl.f_cap:
+                nl.fluid[s * nl.f_row + a * nl.f_slot] = i
+        s += 1
+
+
+@wp.kernel
+def build_neighbor_lists_half(
+    nl: NeighborList,
+    fgrid: CellGrid,
+    bgrid: CellGrid,
+    nb: int,
+    peak: wp.array(dtype=wp.int32),
+):
+    """The lists of :func:`build_neighbor_lists` for a non-periodic domain, each fluid pair examined
+    once (half shell: the columns (ox, oy) after (0, 0), and in the own column the slots after this
+    one) and written into both rows; the wall lists as there. ``fluid_count`` must be zeroed
+    before, and :func:`finish_half_lists` run after (it clamps the counts and takes the peak).
+    The CPU's build: on CUDA the rows' order would depend on the threads' timing."""
+    r = wp.tid()
+    g = fgrid
+    xs = g.x[r]
+    i = g.order[r]
+    u = scaled(g, xs)
+    c3 = cell_coords(g, u)
+    b3 = bucket_coords(g, c3)
+    ru = reach_cells(g, u)
+    runs = column_runs(g, u, c3, b3, 0, 0, ru, 1)
+    half_run(nl, g, xs, r + 1, runs[1], r, i)
+    half_run(nl, g, xs, runs[2], runs[3], r, i)
+    for oy in range(1, g.k + 1):
+        runs = column_runs(g, u, c3, b3, 0, oy, ru, 0)
+        half_run(nl, g, xs, runs[0], runs[1], r, i)
+        half_run(nl, g, xs, runs[2], runs[3], r, i)
+    for ox in range(1, g.k + 1):
+        for oy in range(-g.k, g.k + 1):
+            runs = column_runs(g, u, c3, b3, ox, oy, ru, 0)
+            half_run(nl, g, xs, runs[0], runs[1], r, i)
+            half_run(nl, g, xs, runs[2], runs[3], r, i)
+    cb = int(0)
+    if nb > 0:
+        cb = list_around(nl, bgrid, xs, -1, r, cb, 1)
+    nl.wall_count[r] = wp.min(cb, nl.w_cap)
+    wp.atomic_max(peak, 1, cb)
+
+
+@wp.kernel
+def finish_half_lists(nl: NeighborList, peak: wp.array(dtype=wp.int32)):
+    """peak[0] = max(peak[0], the true fluid count of row r); the stored count clamped to f_cap."""
+    r = wp.tid()
+    c = nl.fluid_count[r]
+    wp.atomic_max(peak, 0, c)
+    nl.fluid_count[r] = wp.min(c, nl.f_cap)
+
+
 @wp.kernel
 def build_neighbor_lists_tiled(
     nl: NeighborList,

@@ -20,8 +20,8 @@ Boundary particles (Akinci et al. 2012) carry ψ_b = ρ0·V_b, V_b = 1/Σ_k W_bk
 import warp as wp
 
 from .neighbor_lists import (  # noqa: F401  (the lists' kernels, re-exported for the solvers)
-    NeighborList, build_neighbor_lists, build_neighbor_lists_tiled, fluid_neighbor, lists_stale, max_displacement,
-    separation, wall_neighbor,
+    NeighborList, build_neighbor_lists, build_neighbor_lists_half, build_neighbor_lists_tiled, finish_half_lists,
+    fluid_neighbor, lists_stale, max_displacement, separation, wall_neighbor,
 )
 
 PI = wp.constant(3.14159265358979)

@@ -540,12 +540,14 @@ def test_moving_wall_volumes_only_where_the_liquid_reaches(wp, monkeypatch):
 
 
 @pytest.mark.parametrize("periodic", [False, True])
-@pytest.mark.parametrize("cuda_layout", [False, True])
-def test_solver_neighbour_lists_equal_brute_force(wp, periodic, cuda_layout):
+@pytest.mark.parametrize("layout", ["cpu", "cpu_full_shell", "cuda"])
+def test_solver_neighbour_lists_equal_brute_force(wp, periodic, layout):
     """The per-sub-step lists every fluid term reads hold exactly the fluid particles (self
     excluded) and the wall particles nearer than H, against float64 brute force (minimum image on
     periodic axes), as the CPU builds them (a thread per row, row-major) and as CUDA does (a block
-    per row, cell by cell, slot-major; run here in blocks of one lane); and they grow."""
+    per row, column by column, slot-major; run here in blocks of one lane), and as the CPU's
+    half-shell build writes them (non-periodic: each pair found once, written into both rows); and
+    they grow."""
     from warpskin.sph import terms as T
     from warpskin.sph.neighbors import NeighborLists
 
@@ -568,7 +570,10 @@ def test_solver_neighbour_lists_equal_brute_force(wp, periodic, cuda_layout):
     p = s.params
     R = s.nlists.radius  # H (1 + skin), the grids' cell width
     assert R == pytest.approx(1.1 * p.H)
-    lists = NeighborLists(s.fgrid, s.bgrid, s.n, R, period=L, slot_major=cuda_layout, tiled=cuda_layout)
+    cuda_layout = layout == "cuda"
+    lists = NeighborLists(s.fgrid, s.bgrid, s.n, R, period=L, slot_major=cuda_layout, tiled=cuda_layout,
+                          half_shell=None if layout == "cpu" else False)
+    assert lists.half_shell == (layout == "cpu" and not periodic)
     s.nlists = lists
     T.neighbor_lists(wp, s)
     assert lists.overflow() is not None  # capacity 0 only counts

@@ -114,10 +114,15 @@ class NeighborGrid:
         self._slot_counts = None
         self.grid = None
         if hash_grid:
-            dh = grid_dim(n)
-            self.grid = wp.HashGrid(dh, dh, dh, device=dev)
-            self.grid.reserve(max(1, n))
+            self.ensure_hash_grid()
         self.shifts = wp.array(periodic_shifts(period), dtype=wp.vec3, device=dev)
+
+    def ensure_hash_grid(self):
+        """Keep a ``wp.HashGrid`` (``self.grid``) from now on, built by every :meth:`build`."""
+        if self.grid is None:
+            dh = grid_dim(self.n)
+            self.grid = self.wp.HashGrid(dh, dh, dh, device=self.device)
+            self.grid.reserve(max(1, self.n))
 
     def build(self):
         """Bin the current ``points`` (and rebuild the hash grid, if kept)."""
@@ -211,7 +216,8 @@ class NeighborLists:
     MIN_CAPACITY = 16
 
     def __init__(self, fgrid: NeighborGrid, bgrid: NeighborGrid, n: int, radius: float, *, period=None,
-                 capacity=None, slot_major: bool | None = None, tiled: bool | None = None):
+                 capacity=None, slot_major: bool | None = None, tiled: bool | None = None,
+                 half_shell: bool | None = None):
         from ..device import init_warp
         from ..kernels import sph as K
 
@@ -231,6 +237,13 @@ class NeighborLists:
         #: build with one thread block per row (``build_neighbor_lists_tiled``, the CUDA default:
         #: a thread per row leaves a small liquid latency-bound) or one thread per row (the CPU's)
         self.tiled = self.device.is_cuda if tiled is None else bool(tiled)
+        periodic = period is not None and bool(np.any(np.asarray(period, dtype=np.float64) > 0))
+        #: (thread per row, non-periodic) examine each fluid pair once and write it into both rows
+        #: (``build_neighbor_lists_half``, the CPU default; a row's order is then the threads' order,
+        #: fixed on the CPU only)
+        self.half_shell = (not self.device.is_cuda and not periodic) if half_shell is None else bool(half_shell)
+        if self.half_shell and (periodic or self.tiled):
+            raise InputError("NeighborLists: the half-shell build needs a non-periodic domain and tiled=False")
         self.fixed = capacity is not None
         if capacity is not None:
             cap = tuple(int(c) for c in capacity)
@@ -264,6 +277,13 @@ class NeighborLists:
                     device=self.device)
         if self.tiled:
             self.wp.launch_tiled(self.K.build_neighbor_lists_tiled, dim=[self.n], block_dim=32, **args)
+        elif self.half_shell:
+            self.lists.fluid_count.zero_()
+            self.wp.launch(self.K.build_neighbor_lists_half, dim=self.n, block_dim=block_dim,
+                           inputs=[self.lists, self.fgrid.cells, self.bgrid.cells, int(nb)], outputs=[self.peak],
+                           device=self.device)
+            self.wp.launch(self.K.finish_half_lists, dim=self.n, block_dim=block_dim, inputs=[self.lists],
+                           outputs=[self.peak], device=self.device)
         else:
             self.wp.launch(self.K.build_neighbor_lists, dim=self.n, block_dim=block_dim, **args)
 

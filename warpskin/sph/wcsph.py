@@ -118,7 +118,9 @@ class WCSPHSolver:
         #: list radius H (1 + skin) (m) beyond H; both grids use it as their cell width
         self.neighbor_skin = float(neighbor_skin) * params.H
         reach = params.H + self.neighbor_skin
-        self.fgrid = NeighborGrid(self.x, reach, period=period, device=dev)
+        # the fluid's wp.HashGrid serves only the two-way walls' forces (and probes, made on demand)
+        self.fgrid = NeighborGrid(self.x, reach, period=period, device=dev,
+                                  hash_grid=any(b.two_way for b in self.boundaries))
         self.bgrid = NeighborGrid(self.xb, reach, period=period, device=dev)
         self.nlists = NeighborLists(self.fgrid, self.bgrid, self.n, reach, period=period, capacity=max_neighbors)
         self.x_built = wp.zeros(self.n, dtype=wp.vec3, device=dev)
@@ -433,6 +435,7 @@ class WCSPHSolver:
         pts = np.asarray(points, dtype=np.float32).reshape(-1, 3)
         probes = self.wp.array(pts, dtype=self.wp.vec3, device=self.device)
         out = self.wp.zeros(len(pts), dtype=float, device=self.device)
+        self.fgrid.ensure_hash_grid()
         self.fgrid.build()
         T.probe_pressures(self.wp, self, self.params, probes, out)
         self.rebuild_lists.fill_(1)  # the lists' rows follow the grid's order: rebuild before the next sub-step
