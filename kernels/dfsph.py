@@ -8,7 +8,7 @@ kernels these read.
 import warp as wp
 
 from .neighbor_lists import NeighborList, fluid_neighbor, separation, wall_neighbor
-from .sph import kernel_grad
+from .smoothing import kernel_grad, kernel_w
 
 
 # --------------------------------------------------------------------------------------------------
@@ -32,16 +32,20 @@ def dfsph_alpha(
     xi = x[i]
     gsum = wp.vec3(0.0)
     g2 = float(0.0)
-    for k in range(nl.fluid_count[t]):
+    k = int(0)
+    while k < nl.fluid_count[t]:  # (compiles tighter than range())
         j = fluid_neighbor(nl, t, k)
         d = separation(xi, x[j], nl.period)
         g = mass * kernel_grad(d, wp.length(d), H, kind)
         gsum += g
         g2 += wp.dot(g, g)
-    for k in range(nl.wall_count[t]):
+        k += 1
+    k = int(0)
+    while k < nl.wall_count[t]:
         b = wall_neighbor(nl, t, k)
         d = separation(xi, xb[b], nl.period)
         gsum += psi[b] * kernel_grad(d, wp.length(d), H, kind)
+        k += 1
     den = wp.dot(gsum, gsum) + g2
     a = float(0.0)
     if den > 1.0e-9 * mass * mass / (H * H * H * H * H * H * H * H):
@@ -68,14 +72,18 @@ def density_rate(
     xi = x[i]
     vi = v[i]
     r_ = float(0.0)
-    for k in range(nl.fluid_count[t]):
+    k = int(0)
+    while k < nl.fluid_count[t]:
         j = fluid_neighbor(nl, t, k)
         d = separation(xi, x[j], nl.period)
         r_ += mass * wp.dot(vi - v[j], kernel_grad(d, wp.length(d), H, kind))
-    for k in range(nl.wall_count[t]):
+        k += 1
+    k = int(0)
+    while k < nl.wall_count[t]:
         b = wall_neighbor(nl, t, k)
         d = separation(xi, xb[b], nl.period)
         r_ += psi[b] * wp.dot(vi - vb[b], kernel_grad(d, wp.length(d), H, kind))
+        k += 1
     drho[i] = r_
 
 
@@ -173,15 +181,19 @@ def dfsph_correct_velocity(
     xi = x[i]
     ki = kappa[i] / rho[i]
     dv = wp.vec3(0.0)
-    for k in range(nl.fluid_count[t]):
+    k = int(0)
+    while k < nl.fluid_count[t]:
         j = fluid_neighbor(nl, t, k)
         d = separation(xi, x[j], nl.period)
         dv += mass * (ki + kappa[j] / rho[j]) * kernel_grad(d, wp.length(d), H, kind)
+        k += 1
     if ki > 0.0:
-        for k in range(nl.wall_count[t]):
+        k = int(0)
+        while k < nl.wall_count[t]:
             b = wall_neighbor(nl, t, k)
             d = separation(xi, xb[b], nl.period)
             dv += psi[b] * ki * kernel_grad(d, wp.length(d), H, kind)
+            k += 1
     v[i] = v[i] - dt[0] * dv
 
 
@@ -194,55 +206,6 @@ def dfsph_correct_velocity(
 # pair and none per wall pair (SPlisHSPlasH stores its gradients likewise). The fluid sums are the
 # same floating-point expressions as in the kernels above; the wall sums are regrouped, so results
 # differ from the recomputing kernels by rounding only.
-@wp.kernel
-def dfsph_gradients_alpha(
-    nl: NeighborList,
-    x: wp.array(dtype=wp.vec3),
-    rho: wp.array(dtype=float),
-    mass: float,
-    xb: wp.array(dtype=wp.vec3),
-    vb: wp.array(dtype=wp.vec3),
-    psi: wp.array(dtype=float),
-    H: float,
-    kind: int,
-    gf: wp.array(dtype=wp.vec3),
-    wall_grad: wp.array(dtype=wp.vec3),
-    wall_rate: wp.array(dtype=float),
-    alpha: wp.array(dtype=float),
-):
-    """gf = ∇W (1/m⁴) of the listed fluid pairs; wall_grad = G_i (kg/m⁴), wall_rate = c_i (kg/m³/s);
-    α_i of :func:`dfsph_alpha`."""
-    t = wp.tid()
-    i = nl.order[t]
-    xi = x[i]
-    gsum = wp.vec3(0.0)
-    g2 = float(0.0)
-    for k in range(nl.fluid_count[t]):
-        s = t * nl.f_row + k * nl.f_slot
-        d = separation(xi, x[nl.fluid[s]], nl.period)
-        gk = kernel_grad(d, wp.length(d), H, kind)
-        gf[s] = gk
-        g = mass * gk
-        gsum += g
-        g2 += wp.dot(g, g)
-    gw = wp.vec3(0.0)
-    cw = float(0.0)
-    for k in range(nl.wall_count[t]):
-        b = wall_neighbor(nl, t, k)
-        d = separation(xi, xb[b], nl.period)
-        g = psi[b] * kernel_grad(d, wp.length(d), H, kind)
-        gw += g
-        cw += wp.dot(vb[b], g)
-    wall_grad[i] = gw
-    wall_rate[i] = cw
-    gsum += gw
-    den = wp.dot(gsum, gsum) + g2
-    a = float(0.0)
-    if den > 1.0e-9 * mass * mass / (H * H * H * H * H * H * H * H):
-        a = rho[i] / den
-    alpha[i] = a
-
-
 @wp.kernel
 def density_rate_stiffness_stored(
     nl: NeighborList,
@@ -258,6 +221,7 @@ def density_rate_stiffness_stored(
     mode: int,
     drho: wp.array(dtype=float),
     kappa: wp.array(dtype=float),
+    kappa_rho: wp.array(dtype=float),
     err: wp.array(dtype=float),
 ):
     """:func:`density_rate` from the stored gradients and sums, and :func:`dfsph_stiffness` of the
@@ -266,9 +230,11 @@ def density_rate_stiffness_stored(
     i = nl.order[t]
     vi = v[i]
     r_ = float(0.0)
-    for k in range(nl.fluid_count[t]):
+    k = int(0)
+    while k < nl.fluid_count[t]:
         s = t * nl.f_row + k * nl.f_slot
         r_ += mass * wp.dot(vi - v[nl.fluid[s]], gf[s])
+        k += 1
     r_ += wp.dot(vi, wall_grad[i]) - wall_rate[i]
     drho[i] = r_
     h = dt[0]
@@ -281,6 +247,7 @@ def density_rate_stiffness_stored(
         e = wp.max(r_, 0.0) * h
         kk = e * alpha[i] / (h * h)
     kappa[i] = kk
+    kappa_rho[i] = kk / rho[i]  # κ_i/ρ_i (1/s²·…): read by every neighbour's correction
     wp.atomic_add(err, 0, e)
 
 
@@ -289,23 +256,87 @@ def dfsph_correct_velocity_stored(
     nl: NeighborList,
     gf: wp.array(dtype=wp.vec3),
     wall_grad: wp.array(dtype=wp.vec3),
-    rho: wp.array(dtype=float),
+    kappa_rho: wp.array(dtype=float),
     kappa: wp.array(dtype=float),
     mass: float,
     dt: wp.array(dtype=float),
     v: wp.array(dtype=wp.vec3),
     kappa_sum: wp.array(dtype=float),
 ):
-    """:func:`dfsph_correct_velocity` from the stored gradients and G_i, and kappa_sum += κ (:func:`accumulate`)."""
+    """:func:`dfsph_correct_velocity` from the stored gradients and G_i, with κ_j/ρ_j read from
+    kappa_rho (the stiffness pass wrote it: the same quotient), and kappa_sum += κ (:func:`accumulate`)."""
     t = wp.tid()
     i = nl.order[t]
-    ki = kappa[i] / rho[i]
+    ki = kappa_rho[i]
     dv = wp.vec3(0.0)
-    for k in range(nl.fluid_count[t]):
+    k = int(0)
+    while k < nl.fluid_count[t]:
         s = t * nl.f_row + k * nl.f_slot
         j = nl.fluid[s]
-        dv += mass * (ki + kappa[j] / rho[j]) * gf[s]
+        dv += mass * (ki + kappa_rho[j]) * gf[s]
+        k += 1
     if ki > 0.0:
         dv += ki * wall_grad[i]
     v[i] = v[i] - dt[0] * dv
     kappa_sum[i] = kappa_sum[i] + kappa[i]
+
+
+@wp.kernel
+def dfsph_density_gradients_alpha(
+    nl: NeighborList,
+    x: wp.array(dtype=wp.vec3),
+    mass: float,
+    xb: wp.array(dtype=wp.vec3),
+    vb: wp.array(dtype=wp.vec3),
+    psi: wp.array(dtype=float),
+    H: float,
+    kind: int,
+    rho: wp.array(dtype=float),
+    gf: wp.array(dtype=wp.vec3),
+    wall_grad: wp.array(dtype=wp.vec3),
+    wall_rate: wp.array(dtype=float),
+    alpha: wp.array(dtype=float),
+):
+    """``fluid_density`` (ρ_i, kg/m³, the same sums in the same order), and in the same pass over the
+    lists (α_i needs only the particle's own ρ_i; each pair's distance is shared): gf = ∇W (1/m⁴) of
+    the listed fluid pairs at their slots, wall_grad = G_i (kg/m⁴), wall_rate = c_i (kg/m³/s), and α_i
+    of :func:`dfsph_alpha`."""
+    t = wp.tid()
+    i = nl.order[t]
+    xi = x[i]
+    r_ = mass * kernel_w(0.0, H, kind)
+    gsum = wp.vec3(0.0)
+    g2 = float(0.0)
+    k = int(0)
+    while k < nl.fluid_count[t]:
+        s = t * nl.f_row + k * nl.f_slot
+        d = separation(xi, x[nl.fluid[s]], nl.period)
+        r = wp.length(d)
+        r_ += mass * kernel_w(r, H, kind)
+        gk = kernel_grad(d, r, H, kind)
+        gf[s] = gk
+        g = mass * gk
+        gsum += g
+        g2 += wp.dot(g, g)
+        k += 1
+    gw = wp.vec3(0.0)
+    cw = float(0.0)
+    k = int(0)
+    while k < nl.wall_count[t]:
+        b = wall_neighbor(nl, t, k)
+        d = separation(xi, xb[b], nl.period)
+        r = wp.length(d)
+        r_ += psi[b] * kernel_w(r, H, kind)
+        g = psi[b] * kernel_grad(d, r, H, kind)
+        gw += g
+        cw += wp.dot(vb[b], g)
+        k += 1
+    rho[i] = r_
+    wall_grad[i] = gw
+    wall_rate[i] = cw
+    gsum += gw
+    den = wp.dot(gsum, gsum) + g2
+    a = float(0.0)
+    if den > 1.0e-9 * mass * mass / (H * H * H * H * H * H * H * H):
+        a = r_ / den
+    alpha[i] = a

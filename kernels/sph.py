@@ -1,4 +1,6 @@
-"""Warp kernels of the SPH liquid (one Warp module; every kernel is defined before any launch).
+"""Warp kernels of the SPH liquid's fluid terms (density, Tait pressure, pressure and viscous
+accelerations, XSPH, integration, probes); the smoothing kernels, lists, walls and guard live in
+``smoothing.py``, ``neighbor_lists.py``, ``sph_walls.py`` and ``sph_guard.py`` and are re-exported here.
 
 Conventions: positions in m, velocities in m/s, densities in kg/m³, pressures in Pa, accelerations
 in m/s². ``H`` is the kernel *support radius* (m): W(r) = 0 for r ≥ H. ``kind`` selects the kernel:
@@ -19,55 +21,16 @@ Boundary particles (Akinci et al. 2012) carry ψ_b = ρ0·V_b, V_b = 1/Σ_k W_bk
 
 import warp as wp
 
+from .smoothing import PI, kernel_dw, kernel_grad, kernel_w  # noqa: F401
 from .neighbor_lists import (  # noqa: F401  (the lists' kernels, re-exported for the solvers)
     NeighborList, build_neighbor_lists, build_neighbor_lists_half, build_neighbor_lists_tiled, finish_half_lists,
     fluid_neighbor, lists_stale, max_displacement, separation, wall_neighbor,
 )
-
-PI = wp.constant(3.14159265358979)
-
-
-# --------------------------------------------------------------------------------------------------
-# smoothing kernels
-# --------------------------------------------------------------------------------------------------
-@wp.func
-def kernel_w(r: float, H: float, kind: int):
-    """Kernel value W(r) (1/m³) for support radius H (m)."""
-    q = r / H
-    if q >= 1.0:
-        return 0.0
-    if kind == 1:
-        a = 1.0 - q
-        return 21.0 / (2.0 * PI * H * H * H) * a * a * a * a * (1.0 + 4.0 * q)
-    k = 8.0 / (PI * H * H * H)
-    if q <= 0.5:
-        return k * (6.0 * q * q * q - 6.0 * q * q + 1.0)
-    b = 1.0 - q
-    return k * 2.0 * b * b * b
-
-
-@wp.func
-def kernel_dw(r: float, H: float, kind: int):
-    """Radial derivative dW/dr (1/m⁴) for support radius H (m); ≤ 0."""
-    q = r / H
-    if q >= 1.0:
-        return 0.0
-    if kind == 1:
-        a = 1.0 - q
-        return 21.0 / (2.0 * PI * H * H * H) * (-20.0 * q * a * a * a) / H
-    k = 8.0 / (PI * H * H * H)
-    if q <= 0.5:
-        return k * (18.0 * q * q - 12.0 * q) / H
-    b = 1.0 - q
-    return k * (-6.0 * b * b) / H
-
-
-@wp.func
-def kernel_grad(d: wp.vec3, r: float, H: float, kind: int):
-    """∇_i W(|d|) with d = x_i − x_j, r = |d| (1/m⁴)."""
-    if r < 1.0e-12 * H:
-        return wp.vec3(0.0)
-    return d * (kernel_dw(r, H, kind) / r)
+from .sph_guard import count_outside, mesh_guard, recapture_particles, signed_distance  # noqa: F401
+from .sph_walls import (  # noqa: F401
+    boundary_from_mesh, boundary_psi, interpolate_points, mark_walls_near_fluid, next_substep, scatter_to_vertices,
+    wall_forces,
+)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -121,114 +84,6 @@ def list_neighbors(
 
 
 # --------------------------------------------------------------------------------------------------
-# boundary particles bound to a triangle mesh
-# --------------------------------------------------------------------------------------------------
-@wp.kernel
-def interpolate_points(
-    p_begin: wp.array(dtype=wp.vec3),
-    p_end: wp.array(dtype=wp.vec3),
-    step: wp.array(dtype=wp.int32),
-    substeps: wp.array(dtype=wp.int32),
-    inv_duration: wp.array(dtype=float),
-    points: wp.array(dtype=wp.vec3),
-    velocities: wp.array(dtype=wp.vec3),
-):
-    """Mesh vertices (m) at the end of sub-step step[0] of substeps[0], i.e. at time fraction
-    s = (step + 1) / substeps of a linear move p_begin → p_end lasting 1/inv_duration[0] s, and their
-    velocity (m/s). step[0] = −1 gives the start (s = 0). The counts live on the device so that one
-    captured CUDA graph serves every sub-step and every sub-step count."""
-    i = wp.tid()
-    s = float(step[0] + 1) / float(substeps[0])
-    a = p_begin[i]
-    b = p_end[i]
-    points[i] = a + (b - a) * s
-    velocities[i] = (b - a) * inv_duration[0]
-
-
-@wp.kernel
-def next_substep(step: wp.array(dtype=wp.int32)):
-    """Advance the device-side sub-step counter by one (launched with dim 1)."""
-    step[0] = step[0] + 1
-
-
-@wp.kernel
-def boundary_from_mesh(
-    mesh_points: wp.array(dtype=wp.vec3),
-    mesh_velocities: wp.array(dtype=wp.vec3),
-    faces: wp.array(dtype=wp.int32),
-    bface: wp.array(dtype=wp.int32),
-    bbary: wp.array(dtype=wp.vec3),
-    offset: int,
-    xb: wp.array(dtype=wp.vec3),
-    vb: wp.array(dtype=wp.vec3),
-):
-    """Boundary particle b (global index offset + b) at barycentric bbary[b] of face bface[b]."""
-    b = wp.tid()
-    f = bface[b]
-    w = bbary[b]
-    i0 = faces[3 * f]
-    i1 = faces[3 * f + 1]
-    i2 = faces[3 * f + 2]
-    xb[offset + b] = w[0] * mesh_points[i0] + w[1] * mesh_points[i1] + w[2] * mesh_points[i2]
-    vb[offset + b] = w[0] * mesh_velocities[i0] + w[1] * mesh_velocities[i1] + w[2] * mesh_velocities[i2]
-
-
-@wp.kernel
-def mark_walls_near_fluid(
-    bgrid: wp.uint64,
-    xb: wp.array(dtype=wp.vec3),
-    x: wp.array(dtype=wp.vec3),
-    reach: float,
-    shifts: wp.array(dtype=wp.vec3),
-    near_fluid: wp.array(dtype=wp.int32),
-):
-    """near_fluid[b] = 1 for every boundary particle b within ``reach`` (m) of fluid particle i (one
-    thread per fluid particle: the liquid is usually far smaller than its walls)."""
-    i = wp.tid()
-    for s in range(shifts.shape[0]):
-        xs = x[i] + shifts[s]
-        q = wp.hash_grid_query(bgrid, xs, reach)
-        b = int(0)
-        while wp.hash_grid_query_next(q, b):
-            if wp.length(xs - xb[b]) < reach:
-                near_fluid[b] = 1
-
-
-@wp.kernel
-def boundary_psi(
-    bgrid: wp.uint64,
-    xb: wp.array(dtype=wp.vec3),
-    rho0: float,
-    H: float,
-    kind: int,
-    shifts: wp.array(dtype=wp.vec3),
-    near_fluid: wp.array(dtype=wp.int32),
-    only_near_fluid: int,
-    psi: wp.array(dtype=float),
-):
-    """ψ_b = rho0 / Σ_k W(x_b − x_k) over boundary particles k (kg); Akinci et al. 2012 eq. 4 (the caller
-    passes γ·ρ0, see warpskin.sph.params.wall_density_scale).
-
-    only_near_fluid = 1 updates only the boundary particles flagged in ``near_fluid`` (by
-    :func:`mark_walls_near_fluid`): the others' ψ is read by nothing — every use (density, the wall
-    pressure and viscous terms, the wall forces) sums over pairs nearer than H — and stays as it was
-    until liquid comes near."""
-    b = wp.hash_grid_point_id(bgrid, wp.tid())  # threads in grid-cell order
-    if only_near_fluid != 0:
-        if near_fluid[b] == 0:
-            return
-    xi = xb[b]
-    w = float(0.0)
-    for s in range(shifts.shape[0]):
-        xs = xi + shifts[s]
-        q = wp.hash_grid_query(bgrid, xs, H)
-        k = int(0)
-        while wp.hash_grid_query_next(q, k):
-            w += kernel_w(wp.length(xs - xb[k]), H, kind)
-    psi[b] = rho0 / w
-
-
-# --------------------------------------------------------------------------------------------------
 # fluid terms
 # --------------------------------------------------------------------------------------------------
 @wp.kernel
@@ -247,12 +102,16 @@ def fluid_density(
     i = nl.order[t]
     xi = x[i]
     r_ = mass * kernel_w(0.0, H, kind)
-    for k in range(nl.fluid_count[t]):
+    k = int(0)
+    while k < nl.fluid_count[t]:  # (compiles tighter than range())
         j = fluid_neighbor(nl, t, k)
         r_ += mass * kernel_w(wp.length(separation(xi, x[j], nl.period)), H, kind)
-    for k in range(nl.wall_count[t]):
+        k += 1
+    k = int(0)
+    while k < nl.wall_count[t]:
         b = wall_neighbor(nl, t, k)
         r_ += psi[b] * kernel_w(wp.length(separation(xi, xb[b], nl.period)), H, kind)
+        k += 1
     rho[i] = r_
 
 
@@ -321,17 +180,21 @@ def viscosity_accel(
     ri = rho[i]
     eta2 = 0.01 * 0.25 * H * H
     acc = wp.vec3(0.0)
-    for k in range(nl.fluid_count[t]):
+    k = int(0)
+    while k < nl.fluid_count[t]:
         j = fluid_neighbor(nl, t, k)
         d = separation(xi, x[j], nl.period)
         r = wp.length(d)
         acc += viscous_pair(mass * (mu + mu), ri, rho[j], eta2, d, r, vi - v[j], H, kind)
+        k += 1
     if mu_wall > 0.0:
-        for k in range(nl.wall_count[t]):
+        k = int(0)
+        while k < nl.wall_count[t]:
             b = wall_neighbor(nl, t, k)
             d = separation(xi, xb[b], nl.period)
             r = wp.length(d)
             acc += viscous_pair(psi[b] * (mu + mu_wall), ri, rho0, eta2, d, r, vi - vb[b], H, kind)
+            k += 1
     a[i] = a[i] + acc
 
 
@@ -369,7 +232,8 @@ def pressure_viscosity_accel(
     eta2 = 0.01 * 0.25 * H * H
     acc_p = wp.vec3(0.0)
     acc_v = wp.vec3(0.0)
-    for k in range(nl.fluid_count[t]):
+    k = int(0)
+    while k < nl.fluid_count[t]:
         j = fluid_neighbor(nl, t, k)
         d = separation(xi, x[j], nl.period)
         r = wp.length(d)
@@ -377,13 +241,16 @@ def pressure_viscosity_accel(
         acc_p += pressure_pair(mass, di, p[j] / (rj * rj), d, r, H, kind)
         if mu > 0.0:
             acc_v += viscous_pair(mass * (mu + mu), ri, rj, eta2, d, r, vi - v[j], H, kind)
-    for k in range(nl.wall_count[t]):
+        k += 1
+    k = int(0)
+    while k < nl.wall_count[t]:
         b = wall_neighbor(nl, t, k)
         d = separation(xi, xb[b], nl.period)
         r = wp.length(d)
         acc_p += pressure_wall(psi[b], dib, d, r, H, kind)
         if mu_wall > 0.0:
             acc_v += viscous_pair(psi[b] * (mu + mu_wall), ri, rho0, eta2, d, r, vi - vb[b], H, kind)
+        k += 1
     a[i] = acc_p + acc_v
 
 
@@ -405,10 +272,12 @@ def xsph_velocity(
     xi = x[i]
     vi = v[i]
     dv = wp.vec3(0.0)
-    for k in range(nl.fluid_count[t]):
+    k = int(0)
+    while k < nl.fluid_count[t]:
         j = fluid_neighbor(nl, t, k)
         r = wp.length(separation(xi, x[j], nl.period))
         dv += (2.0 * mass / (rho[i] + rho[j]) * kernel_w(r, H, kind)) * (v[j] - vi)
+        k += 1
     v_adv[i] = vi + eps * dv
 
 
@@ -479,117 +348,6 @@ def integrate_position(
 
 
 @wp.kernel
-def mesh_guard(
-    mesh: wp.uint64,
-    keep_inside: int,
-    margin: float,
-    max_dist: float,
-    no_slip: int,
-    x: wp.array(dtype=wp.vec3),
-    v: wp.array(dtype=wp.vec3),
-    hits: wp.array(dtype=wp.int32),
-):
-    """Position-level guard: a particle on the wrong side of the wall, or nearer than ``margin`` (m),
-    is put back to ``margin`` on the fluid side of the closest point and given the wall velocity
-    (no_slip) or loses its velocity component into the wall relative to the wall (slip).
-
-    keep_inside = 1: the fluid belongs inside the mesh (a container); 0: outside (an obstacle).
-    Only particles within ``max_dist`` (m) of the wall are looked at; the side comes from the
-    angle-weighted pseudo-normal at the closest point (exact for a closed, consistently oriented
-    mesh, edges and corners included, and local: it costs one closest-point query, where the
-    winding number visits the whole mesh — 1.6 of the 2.7 ms of a bolus sub-step on an H100).
-    The leak counter keeps the winding number. hits[0] counts the corrected particles."""
-    i = wp.tid()
-    xi = x[i]
-    q = wp.mesh_query_point_sign_normal(mesh, xi, max_dist)
-    if q.result:
-        cp = wp.mesh_eval_position(mesh, q.face, q.u, q.v)
-        n = wp.mesh_eval_face_normal(mesh, q.face)  # outward for an outward-oriented mesh
-        side = 1.0
-        if keep_inside == 0:
-            side = -1.0
-            n = -n
-        dist = wp.length(xi - cp)
-        sd = dist  # signed distance, > 0 on the wrong side of the wall
-        if q.sign < 0.0:
-            sd = -dist
-        sd = sd * side
-        if sd > -margin:
-            x[i] = cp - n * margin
-            vw = wp.mesh_eval_velocity(mesh, q.face, q.u, q.v)
-            vi = v[i]
-            if no_slip != 0:
-                v[i] = vw
-            else:
-                vn = wp.dot(vi - vw, n)
-                if vn > 0.0:
-                    v[i] = vi - vn * n
-            wp.atomic_add(hits, 0, 1)
-
-
-@wp.kernel
-def count_outside(
-    mesh: wp.uint64,
-    keep_inside: int,
-    max_dist: float,
-    x: wp.array(dtype=wp.vec3),
-    outside: wp.array(dtype=wp.int32),
-    count: wp.array(dtype=wp.int32),
-):
-    """Leak test: outside[i] = 1 if particle i is on the wrong side of the closed mesh; count[0] sums them."""
-    i = wp.tid()
-    q = wp.mesh_query_point_sign_winding_number(mesh, x[i], max_dist)
-    bad = int(0)
-    if q.result:
-        if keep_inside != 0 and q.sign >= 0.0:
-            bad = 1
-        if keep_inside == 0 and q.sign < 0.0:
-            bad = 1
-    elif keep_inside != 0:
-        bad = 1
-    outside[i] = bad
-    if bad != 0:
-        wp.atomic_add(count, 0, 1)
-
-
-@wp.kernel
-def recapture_particles(
-    mesh: wp.uint64,
-    keep_inside: int,
-    margin: float,
-    outside: wp.array(dtype=wp.int32),
-    x: wp.array(dtype=wp.vec3),
-    v: wp.array(dtype=wp.vec3),
-):
-    """Particles flagged in ``outside`` (by :func:`count_outside`) go to ``margin`` (m) on the fluid
-    side of their closest mesh point, with the wall's velocity there."""
-    i = wp.tid()
-    if outside[i] == 0:
-        return
-    q = wp.mesh_query_point_no_sign(mesh, x[i], 1.0e6)
-    if q.result:
-        cp = wp.mesh_eval_position(mesh, q.face, q.u, q.v)
-        n = wp.mesh_eval_face_normal(mesh, q.face)
-        if keep_inside == 0:
-            n = -n
-        x[i] = cp - n * margin
-        v[i] = wp.mesh_eval_velocity(mesh, q.face, q.u, q.v)
-
-
-@wp.kernel
-def signed_distance(mesh: wp.uint64, x: wp.array(dtype=wp.vec3), max_dist: float, out: wp.array(dtype=float)):
-    """out[i] = signed distance (m) of x[i] to the closed mesh, < 0 inside; +max_dist if none is nearer."""
-    i = wp.tid()
-    q = wp.mesh_query_point_sign_winding_number(mesh, x[i], max_dist)
-    d = max_dist
-    if q.result:
-        d = wp.length(x[i] - wp.mesh_eval_position(mesh, q.face, q.u, q.v))
-        if q.sign < 0.0:
-            d = -d
-    out[i] = d
-
-
-@wp.kernel
 def max_speed(v: wp.array(dtype=wp.vec3), out: wp.array(dtype=float)):
     """out[0] = max(out[0], |v_i|) (m/s)."""
     i = wp.tid()
@@ -605,72 +363,3 @@ def find_nonfinite(x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3), first
     s = xi[0] + xi[1] + xi[2] + vi[0] + vi[1] + vi[2]
     if not wp.isfinite(s):
         wp.atomic_min(first, 0, i)
-
-
-# --------------------------------------------------------------------------------------------------
-# two-way coupling: fluid forces on the wall
-# --------------------------------------------------------------------------------------------------
-@wp.kernel
-def wall_forces(
-    bgrid: wp.uint64,
-    xb: wp.array(dtype=wp.vec3),
-    vb: wp.array(dtype=wp.vec3),
-    psi: wp.array(dtype=float),
-    x: wp.array(dtype=wp.vec3),
-    v: wp.array(dtype=wp.vec3),
-    rho: wp.array(dtype=float),
-    p: wp.array(dtype=float),
-    fgrid: wp.uint64,
-    mass: float,
-    mu: float,
-    mu_wall: float,
-    rho0: float,
-    kappa: float,
-    H: float,
-    kind: int,
-    shifts: wp.array(dtype=wp.vec3),
-    fb: wp.array(dtype=wp.vec3),
-):
-    """Force (N) of the fluid on boundary particle b: minus the sum of the boundary pressure and
-    viscous forces that b exerts on its fluid neighbours (the same pair terms as pressure_viscosity_accel and
-    viscosity_accel), so that fluid + wall momentum is conserved."""
-    b = wp.tid()
-    xbb = xb[b]
-    eta2 = 0.01 * 0.25 * H * H
-    f = wp.vec3(0.0)
-    for s in range(shifts.shape[0]):
-        xs = xbb - shifts[s]
-        q = wp.hash_grid_query(fgrid, xs, H)
-        i = int(0)
-        while wp.hash_grid_query_next(q, i):
-            d = x[i] - xs  # x_i − x_b
-            r = wp.length(d)
-            if r < H:
-                g = kernel_grad(d, r, H, kind)
-                pi = p[i]
-                ri = rho[i]
-                # force on fluid particle i from b (pressure), times −1
-                f += mass * psi[b] * kappa * pi / (ri * ri) * g
-                if mu_wall > 0.0:
-                    c = psi[b] * (mu + mu_wall) * wp.dot(d, g) / (ri * rho0 * (r * r + eta2))
-                    f -= mass * c * (v[i] - vb[b])
-    fb[b] = f
-
-
-@wp.kernel
-def scatter_to_vertices(
-    faces: wp.array(dtype=wp.int32),
-    bface: wp.array(dtype=wp.int32),
-    bbary: wp.array(dtype=wp.vec3),
-    fb: wp.array(dtype=wp.vec3),
-    offset: int,
-    fv: wp.array(dtype=wp.vec3),
-):
-    """Vertex forces fv (N) += barycentric shares of the boundary particle forces fb[offset + b]."""
-    b = wp.tid()
-    f = bface[b]
-    w = bbary[b]
-    fk = fb[offset + b]
-    wp.atomic_add(fv, faces[3 * f], w[0] * fk)
-    wp.atomic_add(fv, faces[3 * f + 1], w[1] * fk)
-    wp.atomic_add(fv, faces[3 * f + 2], w[2] * fk)

@@ -307,6 +307,29 @@ def test_dfsph_stored_gradients_match_recomputing_kernels(wp):
     np.testing.assert_allclose(out[1][1], out[0][1], rtol=0, atol=1e-2 * scale)
 
 
+@pytest.mark.parametrize("stored", [False, True])
+def test_dfsph_host_loop_equals_device_loop(wp, stored):
+    """The CPU's host-side projection loop (its decisions in float32 on the host, the iteration
+    launches recorded once) makes the same decisions as the device-side loop control
+    (dfsph_convergence, kept for CUDA graphs): bit-identical particles, equal iteration counts
+    and density errors."""
+    dx = 0.01
+    p = FluidParams(dx=dx, viscosity=1e-3, max_speed=1.0)
+    x, box = tank_case(dx)
+    out = []
+    for host in (False, True):
+        s = DFSPHSolver(p, x, boundaries=[MeshBoundary(box, spacing=dx)], stored_gradients=stored, host_loop=host)
+        assert s.host_loop == host
+        its = []
+        for _ in range(3):
+            s.advance(0.01)
+            its.append((s.last_iterations, s.last_density_error))
+        out.append((s.positions(), s.velocities(), its))
+    assert out[0][2] == out[1][2] and sum(i[0][1] for i in out[0][2]) >= 3  # the density loop iterated
+    np.testing.assert_array_equal(out[1][0], out[0][0])
+    np.testing.assert_array_equal(out[1][1], out[0][1])
+
+
 def test_graph_captured_substeps_match_plain_stepping(wp):
     """The captured sub-step sequence (used on CUDA; Warp ≥ 1.16 can also capture on the CPU with
     static walls) gives bit-identical particles to plain launches."""

@@ -38,9 +38,11 @@ frame untimed (kernel loading, set-up), then ``--sim-time`` seconds timed; the c
 shared machine: each worker is one thread) and by wall time (``ratio_wall``). The codes' runs are
 interleaved and repeated, and the best of each is reported with the ratio warpskin / SPlisHSPlasH
 (< 1: warpskin faster).
-The neighbour search case is the bench's (`warpskin bench sph --cases neighbours`): hash-grid build +
-a distance-checked count within H = 2 dx for every point of a jittered lattice, against cKDTree's
-tree build + query_ball_point(return_length=True); the counts are compared. SPlisHSPlasH is
+The codes' medians and the ratio of the medians (``ratio_cpu_median``) are reported too, and each
+run's load average (before, after). The neighbour search case is the bench's (`warpskin bench sph
+--cases neighbours`): the cell-sorted grid's build + a distance-checked count within H = 2 dx for
+every point of a jittered lattice, against cKDTree's tree build + query_ball_point(return_length=True);
+the counts and the pair sets are compared (``check``). SPlisHSPlasH is
 optional: without ``pysplishsplash`` its rows are skipped with a message.
 """
 
@@ -51,6 +53,7 @@ import json
 import math
 import os
 import platform
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -361,47 +364,19 @@ def work_peer(solver: str, cells: int, sim_time: float) -> dict:
 
 
 def work_neighbours(n: int, repeat: int) -> dict:
-    """The bench's neighbours case, the two codes interleaved ``repeat`` times, best of each."""
-    import numpy as np
-    from scipy.spatial import cKDTree
-
+    """The bench's neighbours case (``warpskin bench sph --cases neighbours``, its answer checks
+    included: counts and the pair set against cKDTree), best of ``repeat``, wall and CPU time."""
     import warp as wp
 
     wp.config.quiet = True
-    from warpskin.benchmarks.sph import _lattice
-    from warpskin.sph.neighbors import NeighborGrid
+    from warpskin.benchmarks.sph import _neighbours
+    from warpskin.device import init_warp
 
-    rng = np.random.default_rng(0)
-    dx = 1.0e-3
-    H = 2.0 * dx
-    x = _lattice(n, dx, rng).astype(np.float32)
-    pts = wp.array(x, dtype=wp.vec3, device="cpu")
-    grid = NeighborGrid(pts, H, device="cpu")
-    c = wp.zeros(len(x), dtype=wp.int32, device="cpu")
-    xd = x.astype(np.float64)
-    out = {}
-
-    def warp_run():
-        grid.build()
-        grid.counts(pts, out=c)
-
-    def ref_run():
-        out["r"] = cKDTree(xd).query_ball_point(xd, H * (1 - 1e-7), return_length=True)
-
-    warp_run()
-    ref_run()
-    tw = tr = float("inf")
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        warp_run()
-        tw = min(tw, time.perf_counter() - t0)
-        t0 = time.perf_counter()
-        ref_run()
-        tr = min(tr, time.perf_counter() - t0)
-    counts = c.numpy()
-    return {"case": "neighbours", "n": len(x), "neighbours_mean": float(counts.mean()), "warp_ms": tw * 1e3,
-            "ckdtree_ms": tr * 1e3, "speedup": tr / tw, "count_mismatch": int((counts != out["r"]).sum()),
-            "threads": _thread_info()}
+    init_warp()
+    row = _neighbours(wp, "cpu", n, repeat, None)
+    row["ckdtree_ms"] = row.pop("scipy_ms")
+    row["threads"] = _thread_info()
+    return row
 
 
 # --------------------------------------------------------------------------------------------------
@@ -423,12 +398,15 @@ def run_worker(code: str, solver: str, cells: int, sim_time: float) -> dict:
         env["LD_PRELOAD"] = PRELOAD
     cmd = [sys.executable, os.path.abspath(__file__), "--worker", code, "--solver", solver, "--cells", str(cells),
            "--sim-time", str(sim_time)]
+    load = os.getloadavg()[0]
     r = subprocess.run(cmd, env=env, capture_output=True, text=True)
     lines = [ln for ln in r.stdout.splitlines() if ln.startswith("{")]
     if r.returncode != 0 or not lines:
         tail = (r.stderr.strip().splitlines() or ["no output"])[-3:]
         return {"code": code, "solver": solver, "cells": cells, "error": " | ".join(tail)}
-    return json.loads(lines[-1])
+    out = json.loads(lines[-1])
+    out["load_1min"] = [load, os.getloadavg()[0]]  # the machine's load average before and after the run
+    return out
 
 
 def machine() -> dict:
@@ -514,10 +492,14 @@ def main(argv=None) -> int:
                     row[code]["best_wall_us_per_particle_step"] = min(r["us_per_particle_step"] for r in ok)
                     row[code]["all_cpu_us"] = [round(r["cpu_us_per_particle_step"], 4) for r in ok]
                     row[code]["all_wall_us"] = [round(r["us_per_particle_step"], 4) for r in ok]
+                    row[code]["median_cpu_us"] = float(statistics.median(r["cpu_us_per_particle_step"] for r in ok))
+                    row[code]["median_wall_us"] = float(statistics.median(r["us_per_particle_step"] for r in ok))
             if "warpskin" in row and "splishsplash" in row:
                 w, q = row["warpskin"], row["splishsplash"]
                 row["ratio_cpu"] = w["cpu_us_per_particle_step"] / q["cpu_us_per_particle_step"]
                 row["ratio_wall"] = w["best_wall_us_per_particle_step"] / q["best_wall_us_per_particle_step"]
+                row["ratio_cpu_median"] = w["median_cpu_us"] / q["median_cpu_us"]
+                row["ratio_wall_median"] = w["median_wall_us"] / q["median_wall_us"]
             best.append(row)
     nbr = []
     if args.neighbours:

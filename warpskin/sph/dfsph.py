@@ -29,7 +29,8 @@ class DFSPHSolver(WCSPHSolver):
     (default 1e-3) and max_iterations per projection (default 100)."""
 
     def __init__(self, params, positions, *, density_tolerance: float = 5e-4, divergence_tolerance: float = 1e-3,
-                 max_iterations: int = 100, stored_gradients: bool | None = None, **kwargs):
+                 max_iterations: int = 100, stored_gradients: bool | None = None, host_loop: bool | None = None,
+                 **kwargs):
         # a DFSPH step moves particles up to 0.2 dx = 0.1 H (its CFL limit), so skinned lists would
         # be rebuilt every sub-step anyway and only lengthen every loop: no skin by default
         kwargs.setdefault("neighbor_skin", 0.0)
@@ -47,6 +48,7 @@ class DFSPHSolver(WCSPHSolver):
         self.drho = wp.zeros(self.n, dtype=float, device=dev)
         self.kappa = wp.zeros(self.n, dtype=float, device=dev)
         self.kappa_sum = wp.zeros(self.n, dtype=float, device=dev)
+        self.kappa_rho = wp.zeros(self.n, dtype=float, device=dev)  # κ/ρ (stored-gradient path)
         self._err = wp.zeros(1, dtype=float, device=dev)
         # device-side loop control of the projections and their record (iterations, error) × 2
         self._iteration = wp.zeros(1, dtype=wp.int32, device=dev)
@@ -54,12 +56,19 @@ class DFSPHSolver(WCSPHSolver):
         self._again = wp.zeros(1, dtype=wp.int32, device=dev)
         self._record = wp.zeros(4, dtype=float, device=dev)
         #: store what the projections' iterations share once per sub-step — the listed fluid pairs'
-        #: kernel gradients and two wall sums per particle (kernels.dfsph.dfsph_gradients_alpha) —
+        #: kernel gradients and two wall sums per particle (kernels.dfsph.dfsph_density_gradients_alpha) —
         #: instead of recomputing them every iteration (default: on the CPU; equal up to rounding)
         self.stored_gradients = self.device.is_cpu if stored_gradients is None else bool(stored_gradients)
         self.grad_fluid = None
         self.wall_grad = wp.zeros(self.n, dtype=wp.vec3, device=dev)
         self.wall_rate = wp.zeros(self.n, dtype=float, device=dev)
+        #: run the projections' loop control on the host (the CPU default: the same decisions as
+        #: kernels.dfsph.dfsph_convergence, in float32, without its launch and the flag reads; not
+        #: capturable, so the device keeps its device-side loop)
+        self.host_loop = self.device.is_cpu if host_loop is None else bool(host_loop)
+        if self.host_loop and not self.device.is_cpu:
+            raise InputError("DFSPHSolver: host_loop=True needs the CPU device (a CUDA graph needs the device-side loop)")
+        self._recorded = {}
         #: iterations of the last sub-step's projections and the density error they reached
         self.last_iterations = (0, 0)
         self.last_density_error = 0.0
@@ -81,9 +90,12 @@ class DFSPHSolver(WCSPHSolver):
         wp = self.wp
         p = self.params
         self.kappa_sum.zero_()
+        scale = 1.0 / (self.n * p.rho0)
+        if self.host_loop and not self.device.is_capturing:  # (a CPU graph records the device-side loop)
+            self._project_on_host(mode, tolerance, slot, scale)
+            return
         self._iteration.zero_()
         self._again.fill_(1)
-        scale = 1.0 / (self.n * p.rho0)
 
         def correct():
             if self.stored_gradients:
@@ -108,6 +120,49 @@ class DFSPHSolver(WCSPHSolver):
 
         wp.capture_while(self._again, iterate)
 
+    def _project_on_host(self, mode: int, tolerance: float, slot: int, scale: float):
+        """:meth:`_project` with the loop control of ``dfsph_convergence`` decided here (CPU device:
+        the arrays are host memory, every launch has finished when it returns), in the same
+        float32 arithmetic, so the iterations and results are those of the device-side loop."""
+        p = self.params
+        err = self._err.numpy()  # views of the device arrays (CPU memory)
+        record = self._record.numpy()
+        f32 = np.float32
+        it = 0
+        e = f32(0.0)
+        while True:
+            err[0] = 0.0
+            if self.stored_gradients:
+                self._replay("rate", lambda rec: T.density_rate_stiffness_stored(self.wp, self, p, mode, record=rec),
+                             mode)
+            else:
+                T.density_rate(self.wp, self, p)
+                self.wp.launch(KD.dfsph_stiffness, dim=self.n, inputs=[self.rho, self.drho, self.alpha, p.rho0, self.dt, mode],
+                               outputs=[self.kappa, self._err], device=self.device)
+            e = f32(err[0]) * f32(scale)
+            if (it >= 1 and e <= f32(tolerance)) or not np.isfinite(e):
+                break
+            if self.stored_gradients:
+                self._replay("correct", lambda rec: T.dfsph_correct_velocity_stored(self.wp, self, p, record=rec))
+            else:
+                T.dfsph_correct_velocity(self.wp, self, p)
+                self.wp.launch(KD.accumulate, dim=self.n, inputs=[self.kappa_sum, self.kappa], device=self.device)
+            it += 1
+            if it >= self.max_iterations:
+                break
+        record[slot] = it
+        record[slot + 1] = e
+
+    def _replay(self, name: str, launch, key=None):
+        """Launch through a recorded ``wp.Launch`` (its arguments packed once: these launches repeat
+        every iteration with the same arrays), recorded on first use; the records are dropped when
+        the lists or the stored gradients are re-allocated (:meth:`_prepare`)."""
+        k = (name, key)
+        cmd = self._recorded.get(k)
+        if cmd is None:
+            cmd = self._recorded[k] = launch(True)
+        cmd.launch()
+
     def _substeps(self, n, moving):
         wp = self.wp
         p = self.params
@@ -115,10 +170,10 @@ class DFSPHSolver(WCSPHSolver):
         two_way = [b for b in self.boundaries if b.two_way]
         for k in range(n):
             T.refresh_neighbor_lists(wp, self, any(moving))
-            T.density(wp, self, p)
             if self.stored_gradients:
-                T.dfsph_gradients_alpha(wp, self, p)
+                T.dfsph_density_gradients_alpha(wp, self, p)  # ρ and the stored gradients in one pass
             else:
+                T.density(wp, self, p)
                 T.dfsph_alpha(wp, self, p)
             self._project(1, self.divergence_tolerance, 0)
             self.a.zero_()
@@ -138,6 +193,7 @@ class DFSPHSolver(WCSPHSolver):
 
     def _prepare(self, duration, n, moving):
         super()._prepare(duration, n, moving)
+        self._recorded = {}  # arrays may have been re-allocated (lists grown): record the launches anew
         if self.stored_gradients:
             self._gradient_arrays()
 

@@ -161,24 +161,26 @@ def dfsph_correct_velocity(wp, s, p):
             device=s.device)
 
 
-def dfsph_gradients_alpha(wp, s, p):
-    """α_i, the listed fluid pairs' kernel gradients (s.grad_fluid) and the wall sums G_i, c_i
-    (s.wall_grad, s.wall_rate) of the projections' CPU path."""
-    _launch(wp, KD.dfsph_gradients_alpha, s.n,
-            inputs=[s.nlists.lists, s.x, s.rho, s.mass, s.xb, s.vb, s.psi, p.H, p.kind],
-            outputs=[s.grad_fluid, s.wall_grad, s.wall_rate, s.alpha], device=s.device)
+def dfsph_density_gradients_alpha(wp, s, p):
+    """ρ (as :func:`density`), α_i, the listed fluid pairs' kernel gradients (s.grad_fluid) and the
+    wall sums G_i, c_i (s.wall_grad, s.wall_rate) of the projections' CPU path, in one pass."""
+    _launch(wp, KD.dfsph_density_gradients_alpha, s.n,
+            inputs=[s.nlists.lists, s.x, s.mass, s.xb, s.vb, s.psi, p.H, p.kind],
+            outputs=[s.rho, s.grad_fluid, s.wall_grad, s.wall_rate, s.alpha], device=s.device)
 
 
-def density_rate_stiffness_stored(wp, s, p, mode: int):
-    """Dρ/Dt from the stored gradients and the stiffness κ of the same iteration (err += its error)."""
-    _launch(wp, KD.density_rate_stiffness_stored, s.n,
-            inputs=[s.nlists.lists, s.grad_fluid, s.wall_grad, s.wall_rate, s.v, s.mass, s.rho, s.alpha, p.rho0, s.dt,
-                    mode],
-            outputs=[s.drho, s.kappa, s._err], device=s.device)
+def density_rate_stiffness_stored(wp, s, p, mode: int, record: bool = False):
+    """Dρ/Dt from the stored gradients and the stiffness κ of the same iteration (err += its error);
+    ``record``: return the recorded launch instead of launching."""
+    return wp.launch(KD.density_rate_stiffness_stored, dim=s.n, block_dim=block_dim(s.n),
+                     inputs=[s.nlists.lists, s.grad_fluid, s.wall_grad, s.wall_rate, s.v, s.mass, s.rho, s.alpha, p.rho0,
+                             s.dt, mode],
+                     outputs=[s.drho, s.kappa, s.kappa_rho, s._err], device=s.device, record_cmd=record)
 
 
-def dfsph_correct_velocity_stored(wp, s, p):
-    """The velocity correction from the stored gradients, with kappa_sum += κ in the same pass."""
-    _launch(wp, KD.dfsph_correct_velocity_stored, s.n,
-            inputs=[s.nlists.lists, s.grad_fluid, s.wall_grad, s.rho, s.kappa, s.mass, s.dt],
-            outputs=[s.v, s.kappa_sum], device=s.device)
+def dfsph_correct_velocity_stored(wp, s, p, record: bool = False):
+    """The velocity correction from the stored gradients, with kappa_sum += κ in the same pass;
+    ``record``: return the recorded launch instead of launching."""
+    return wp.launch(KD.dfsph_correct_velocity_stored, dim=s.n, block_dim=block_dim(s.n),
+                     inputs=[s.nlists.lists, s.grad_fluid, s.wall_grad, s.kappa_rho, s.kappa, s.mass, s.dt],
+                     outputs=[s.v, s.kappa_sum], device=s.device, record_cmd=record)
