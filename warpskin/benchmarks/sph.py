@@ -88,22 +88,30 @@ def _neighbours(wp, device, n, repeat, sync):
     t_ref = best_time(ref, repeat=max(1, min(repeat, 3)))
     mismatch = int((counts != out["r"]).sum())
     pairs = int(counts.sum())
-    # the pair sets (untimed): the grid's lists against cKDTree's pairs
+    # the pair sets (untimed): the grid's lists against cKDTree's pairs. A difference is allowed only
+    # where float32 rounding decides it: a pair whose float64 separation is within 1e-6 H of H (seen on
+    # CUDA at 10⁶ points), and a count that differs only at such a pair's points
     offsets, ids = grid.lists(pts)
     mine = pair_codes_from_lists(offsets, ids, len(x))
     ref_pairs = cKDTree(xd).query_pairs(H * (1 - 1e-7), output_type="ndarray").astype(np.int64)
     theirs = np.sort(ref_pairs.min(1) * len(x) + ref_pairs.max(1))
-    pair_mismatch = int(len(np.setxor1d(mine, theirs, assume_unique=True))) if len(mine) == len(np.unique(mine)) \
-        else -1  # -1: a pair listed twice
+    duplicates = len(mine) != len(np.unique(mine))
+    diff = np.setxor1d(np.unique(mine), theirs, assume_unique=True)
+    a, b = diff // len(x), diff % len(x)
+    tie = np.abs(np.linalg.norm(xd[a] - xd[b], axis=1) - H) <= 1e-6 * H
+    tie_points = np.zeros(len(x), bool)
+    tie_points[a[tie]] = tie_points[b[tie]] = True
+    bad_counts = int(((counts != out["r"]) & ~tie_points).sum())
+    pair_mismatch = -1 if duplicates else int(len(diff))
     row = {"case": "neighbours", "n": len(x), "neighbours_mean": pairs / len(x), "warp_ms": t_warp * 1e3,
            "scipy_ms": t_ref * 1e3, "speedup": t_ref / t_warp, "Mpoints_per_s": len(x) / t_warp / 1e6,
            "hashgrid_ms": t_hash * 1e3, "count_mismatch": mismatch, "pair_mismatch": pair_mismatch,
-           "hashgrid_count_mismatch": int((out["h"].numpy() != out["r"]).sum())}
-    # the answer check: float32 ties at the cut-off may differ from cKDTree's float64 (seen on CUDA:
-    # 4 of 10⁶ counts), nothing more; a failed check makes the benchmark's exit status 1
-    tol = max(0, int(1e-5 * len(x)))
-    row["check"] = "ok" if (mismatch <= tol and 0 <= pair_mismatch <= 2 * tol) else \
-        f"FAIL: {mismatch} counts and {pair_mismatch} pairs differ from cKDTree (allowed {tol}, {2 * tol})"
+           "float32_ties": int(tie.sum()), "hashgrid_count_mismatch": int((out["h"].numpy() != out["r"]).sum())}
+    if duplicates or int((~tie).sum()) or bad_counts:
+        row["check"] = (f"FAIL: {mismatch} counts ({bad_counts} not at a float32 tie) and {pair_mismatch} pairs "
+                        f"({int((~tie).sum())} not ties{', duplicates' if duplicates else ''}) differ from cKDTree")
+    else:
+        row["check"] = "ok"
     if not wp.get_device(device).is_cuda:  # a shared CPU: its time (one thread each) beside the wall time
         row["warp_cpu_ms"] = best_cpu_time(run, repeat) * 1e3
         row["scipy_cpu_ms"] = best_cpu_time(ref, max(1, min(repeat, 3))) * 1e3
