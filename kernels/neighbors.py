@@ -1,14 +1,16 @@
 """Warp kernels of the cell-sorted neighbour grid (fixed-radius search, every device).
 
-The points are binned into cubic cells of width ``w`` (m) in a periodic table of nx × ny × nz
-buckets (cell (cx, cy, cz) = floor(x / w) wraps to bucket (cx mod nx, cy mod ny, cz mod nz), so
+The points are binned into cells of width ``w`` across (x, y) and ``w_z`` along z (m) in a periodic
+table of nx × ny × nz buckets (cell (cx, cy, cz) = (floor(x / w), floor(y / w), floor(z / w_z))
+wraps to bucket (cx mod nx, cy mod ny, cz mod nz), so
 any point cloud fits; far-apart cells sharing a bucket only add candidates, every walk checks the
 distance), numbered z-fastest: bucket index (bx·ny + by)·nz + bz. A counting sort puts the points
 in bucket order: ``CellGrid.start`` (nx·ny·nz + 1,) holds the first sorted slot of every bucket
 (the exclusive prefix sum of the bucket counts), ``order`` the point index of every slot and ``x``
 the positions in slot order. The z cells of one column (cx + ox, cy + oy) are then *one contiguous
 run of slots* (two where the column wraps in z): a query walks the (2k + 1)² columns within its
-radius (k cells per radius), each trimmed to the z cells the sphere's section reaches, instead of
+radius (k = radius / w cells per radius across, kz = radius / w_z along z), each trimmed to the
+z cells the sphere's section reaches, instead of
 27 hash-table cells of scattered indices (``wp.HashGrid``); the candidates' positions are read
 in order, and compared branch-free by squared length.
 
@@ -21,11 +23,14 @@ import warp as wp
 
 @wp.struct
 class CellGrid:
-    """A cell-sorted point set (see the module docstring) for queries of ``radius`` (m); ``inv_width`` 1/w (1/m); ``k``: cells
-    per search radius (a query walks the columns within k cells); ``t2`` (m²): the float32 threshold
-    with |d|² < t2 exactly when wp.length(d) < radius (sqrt is correctly rounded and monotone, so
-    that set of squared lengths is a down-set; the host finds its bound), so the walks compare
-    squared lengths and count what a length test would; table sizes nx, ny, nz ≥ 2k + 1; ``start`` (nx·ny·nz + 1,) int32; ``order`` (n,) int32; ``x`` (n,) vec3 (m)."""
+    """A cell-sorted point set (see the module docstring) for queries of ``radius`` (m).
+
+    ``inv_width`` = 1/w, ``inv_wz`` = 1/w_z (1/m); ``k``, ``kz``: cells per search radius across and
+    along z (a query walks the columns within k cells, at most kz cells up and down); ``t2`` (m²):
+    the float32 threshold with |d|² < t2 exactly when wp.length(d) < radius (sqrt is correctly
+    rounded and monotone, so that set of squared lengths is a down-set; the host finds its bound),
+    so the walks compare squared lengths and count what a length test would; table sizes nx, ny ≥
+    2k + 1, nz ≥ 2kz + 1; ``start`` (nx·ny·nz + 1,) int32; ``order`` (n,) int32; ``x`` (n,) vec3 (m)."""
 
     radius: float
     inv_width: float

@@ -18,7 +18,7 @@ def test_benchmark_smoke(wp, capsys):
     rows = {r["case"]: r for r in json.loads(capsys.readouterr().out)["results"]}
     bolus = rows["bolus"]
     # the paper's bolus: 5213 particles of 5 mL (Δx = (5 mL / 5213)^⅓), none lost, CFL sub-steps taken
-    assert bolus["n"] == 5213 and bolus["leaks"] == 0 and bolus["substeps"] >= 1
+    assert bolus["n"] == 5213 and bolus["leaks"] == 0 and bolus["substeps"] >= 1 and bolus["check"] == "ok"
     assert np.isclose(bolus["dx_mm"], 1e3 * (5e-6 / 5213) ** (1 / 3))
     # the grid's counts and pair set equal cKDTree's on a lattice of about 2000 points
     nb = rows["neighbours"]

@@ -226,10 +226,15 @@ def _bolus(wp, device, sim_time, sync, solver="wcsph"):
         t += frame
     sync()
     wall = time.perf_counter() - t0
+    leaks = s.count_leaks()
+    x = s.positions()
+    # the answer check: every particle still inside the sphere (the winding-number leak count) and finite
+    bad = int((~np.isfinite(x).all(1)).sum())
+    check = "ok" if leaks == 0 and bad == 0 else f"FAIL: {leaks} particles outside the sphere, {bad} not finite"
     return {"case": "bolus" if solver == "wcsph" else "bolus_dfsph", "n": s.n, "boundary": s.nb, "dx_mm": BOLUS_DX * 1e3, "substeps": s.last_substeps,
-            "sim_s": t, "wall_s": wall, "wall_s_per_sim_s": wall / t, "leaks": s.count_leaks(), "graph": s.use_graph,
+            "sim_s": t, "wall_s": wall, "wall_s_per_sim_s": wall / t, "leaks": leaks, "graph": s.use_graph,
             "list_builds": s.neighbor_list_builds - builds, "timed_substeps": s.step_count - steps,
-            **({"graph_error": s.graph_error} if s.graph_error else {})}
+            **({"graph_error": s.graph_error} if s.graph_error else {}), "check": check}
 
 
 def main(args) -> int:
