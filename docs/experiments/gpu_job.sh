@@ -10,7 +10,8 @@
 # Each MODE writes JSON (and its stderr) under $OUT:
 #   swallow | swallow_dfsph   docs/experiments/swallow_profile.py: the 1 s swallow at the paper's resolution,
 #                             per phase (tongue + contact, walls, liquid, record); SWALLOW_LIMIT (s), SWALLOW_T (s)
-#   bench                     skinning at 1e6, 4.2e6, 1.68e7 vertices; SPH neighbours, sub-step, both bolus solvers
+#   bench                     skinning at 1e6, 4.2e6, 1.68e7 vertices; SPH neighbours, sub-step, both bolus solvers;
+#                             the SPH device check (cell grids vs cKDTree, tiled lists vs brute force, both solvers vs CPU)
 #   benchfull                 FEM elements and PCG steps, acoustics, the per-kernel SPH profile of both solvers
 set -u
 export PYTHONPATH=$PWD/.gpu/site PYTHONUNBUFFERED=1 WARP_CACHE_PATH=/tmp/warpcache
@@ -22,6 +23,7 @@ case "$mode" in
 bench)
   timeout 100 warpskin bench skinning --device cuda:0 --json --vertices 1000000 4194304 16777216 --numpy-max 1.1e6 --cases linear dual-quaternion point scatter > $OUT/skinning.json 2> $OUT/skinning.err
   timeout 100 warpskin bench sph --device cuda:0 --json --sizes 10000,100000 --cases neighbours,step,bolus,bolus_dfsph --bolus-time 0.05 > $OUT/sph.json 2> $OUT/sph.err
+  timeout 150 python3 docs/experiments/sph_cuda_check.py cuda:0 > $OUT/sph_cuda_check.json 2> $OUT/sph_cuda_check.err
   ;;
 benchfull)
   timeout 90 warpskin bench fem --device cuda:0 --json > $OUT/fem.json 2> $OUT/fem.err
