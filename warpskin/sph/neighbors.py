@@ -48,7 +48,8 @@ def table_dim(n: int, k: int) -> int:
 
 class NeighborGrid:
     """A cell-sorted grid over ``points`` (a wp.array of n vec3, m) for queries of radius ``radius``
-    (m), in cells of width radius / ``cells_per_radius`` (see ``kernels.neighbors``: a query walks
+    (m), in cells of width radius / ``cells_per_radius`` across and radius / ``z_cells_per_radius``
+    along z (see ``kernels.neighbors``: a query walks
     the columns of cells within the radius, each a contiguous run of sorted positions trimmed to
     the sphere's section).
 
