@@ -1,14 +1,16 @@
-"""Warp kernels of the SPH liquid (one Warp module; every kernel is defined before any launch).
+"""Warp kernels of the SPH liquid's fluid terms (density, Tait pressure, pressure and viscous
+accelerations, XSPH, integration, probes); the smoothing kernels, lists, walls and guard live in
+``smoothing.py``, ``neighbor_lists.py``, ``sph_walls.py`` and ``sph_guard.py`` and are re-exported here.
 
 Conventions: positions in m, velocities in m/s, densities in kg/m³, pressures in Pa, accelerations
 in m/s². ``H`` is the kernel *support radius* (m): W(r) = 0 for r ≥ H. ``kind`` selects the kernel:
 0 = cubic spline (Monaghan; in support-radius form W = 8/(πH³)·{6q³−6q²+1, 2(1−q)³}), 1 = Wendland C2
-(W = 21/(2πH³)·(1−q)⁴(1+4q)), q = r/H. Neighbours come from a ``wp.HashGrid`` whose cell width is H;
-the grid returns whole cells (and hash collisions), so every grid walk checks the distance itself.
-The fluid terms do not walk the grid: once per sub-step :func:`build_neighbor_lists` writes each
-fluid particle's fluid and wall neighbours into a :class:`NeighborList` (a grid query of radius H
-visits 27 cells of about 8 particles each for some 33 neighbours, so one walk and lists for every
-term does a fraction of the distance checks), and the terms loop over those lists.
+(W = 21/(2πH³)·(1−q)⁴(1+4q)), q = r/H. The fluid terms do not walk a grid:
+once per sub-step ``build_neighbor_lists`` (``kernels/neighbor_lists.py``, from the cell-sorted grids of
+``kernels/neighbors.py``) writes each fluid particle's fluid and wall neighbours into a
+``NeighborList``, and the terms loop over those lists. The wall volumes, the wall forces and the
+probes still walk a ``wp.HashGrid`` (cell width H; it returns whole cells and hash collisions, so
+those walks check the distance themselves).
 
 Periodic domains: ``shifts`` (k,) vec3 are the image offsets to try for every query point (just
 (0,0,0) for a non-periodic domain; the 3ᵈ combinations of 0, ±L along the d periodic axes otherwise).
@@ -19,50 +21,16 @@ Boundary particles (Akinci et al. 2012) carry ψ_b = ρ0·V_b, V_b = 1/Σ_k W_bk
 
 import warp as wp
 
-PI = wp.constant(3.14159265358979)
-
-
-# --------------------------------------------------------------------------------------------------
-# smoothing kernels
-# --------------------------------------------------------------------------------------------------
-@wp.func
-def kernel_w(r: float, H: float, kind: int):
-    """Kernel value W(r) (1/m³) for support radius H (m)."""
-    q = r / H
-    if q >= 1.0:
-        return 0.0
-    if kind == 1:
-        a = 1.0 - q
-        return 21.0 / (2.0 * PI * H * H * H) * a * a * a * a * (1.0 + 4.0 * q)
-    k = 8.0 / (PI * H * H * H)
-    if q <= 0.5:
-        return k * (6.0 * q * q * q - 6.0 * q * q + 1.0)
-    b = 1.0 - q
-    return k * 2.0 * b * b * b
-
-
-@wp.func
-def kernel_dw(r: float, H: float, kind: int):
-    """Radial derivative dW/dr (1/m⁴) for support radius H (m); ≤ 0."""
-    q = r / H
-    if q >= 1.0:
-        return 0.0
-    if kind == 1:
-        a = 1.0 - q
-        return 21.0 / (2.0 * PI * H * H * H) * (-20.0 * q * a * a * a) / H
-    k = 8.0 / (PI * H * H * H)
-    if q <= 0.5:
-        return k * (18.0 * q * q - 12.0 * q) / H
-    b = 1.0 - q
-    return k * (-6.0 * b * b) / H
-
-
-@wp.func
-def kernel_grad(d: wp.vec3, r: float, H: float, kind: int):
-    """∇_i W(|d|) with d = x_i − x_j, r = |d| (1/m⁴)."""
-    if r < 1.0e-12 * H:
-        return wp.vec3(0.0)
-    return d * (kernel_dw(r, H, kind) / r)
+from .smoothing import PI, kernel_dw, kernel_grad, kernel_w  # noqa: F401
+from .neighbor_lists import (  # noqa: F401  (the lists' kernels, re-exported for the solvers)
+    NeighborList, build_neighbor_lists, build_neighbor_lists_half, build_neighbor_lists_tiled, finish_half_lists,
+    fluid_neighbor, lists_stale, max_displacement, separation, wall_neighbor,
+)
+from .sph_guard import count_outside, mesh_guard, recapture_particles, signed_distance  # noqa: F401
+from .sph_walls import (  # noqa: F401
+    boundary_from_mesh, boundary_psi, interpolate_points, mark_walls_near_fluid, next_substep, scatter_to_vertices,
+    wall_forces,
+)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -116,312 +84,6 @@ def list_neighbors(
 
 
 # --------------------------------------------------------------------------------------------------
-# per-sub-step neighbour lists of the fluid particles (built from the hash grids, read by every term)
-# --------------------------------------------------------------------------------------------------
-@wp.struct
-class NeighborList:
-    """Fluid and wall neighbour lists of the n fluid particles, one row per particle in the fluid
-    hash grid's cell order: row r belongs to particle ``wp.hash_grid_point_id(grid, r)``, so the
-    threads of a warp walk rows of nearby particles. Slot k of row r of the fluid list is
-    ``fluid[r * f_row + k * f_slot]`` (CUDA: f_row = 1, f_slot = n, so a warp reads one contiguous
-    run per slot; CPU: f_row = capacity, f_slot = 1), likewise for the wall list. Counts are clamped
-    to the capacities; the true largest counts go to a separate ``peak`` array. ``period`` (m) gives
-    the minimum-image separation on periodic axes (0 = not periodic)."""
-
-    grid: wp.uint64
-    fluid: wp.array(dtype=wp.int32)
-    fluid_count: wp.array(dtype=wp.int32)
-    wall: wp.array(dtype=wp.int32)
-    wall_count: wp.array(dtype=wp.int32)
-    f_row: int
-    f_slot: int
-    f_cap: int
-    w_row: int
-    w_slot: int
-    w_cap: int
-    period: wp.vec3
-
-
-@wp.func
-def separation(xi: wp.vec3, xj: wp.vec3, period: wp.vec3):
-    """x_i − x_j (m), as the nearest periodic image on the axes with period L > 0 (needs L > 2H)."""
-    d = xi - xj
-    for k in range(3):
-        if period[k] > 0.0:
-            d[k] = d[k] - period[k] * wp.round(d[k] / period[k])
-    return d
-
-
-@wp.func
-def fluid_neighbor(nl: NeighborList, r: int, k: int):
-    return nl.fluid[r * nl.f_row + k * nl.f_slot]
-
-
-@wp.func
-def wall_neighbor(nl: NeighborList, r: int, k: int):
-    return nl.wall[r * nl.w_row + k * nl.w_slot]
-
-
-@wp.func
-def list_candidates(
-    nl: NeighborList,
-    grid: wp.uint64,
-    centre: wp.vec3,
-    reach: float,
-    xs: wp.vec3,
-    points: wp.array(dtype=wp.vec3),
-    skip: int,
-    radius: float,
-    r: int,
-    k: int,
-    write: int,
-    wall: int,
-):
-    """Walk the grid cells of a query (centre, reach) and count the points nearer than ``radius``
-    to xs (m), leaving out index ``skip``; with write = 1, store them in row r of the wall (wall = 1)
-    or fluid list from slot k on (slots past the capacity are only counted). Returns k + the count."""
-    q = wp.hash_grid_query(grid, centre, reach)
-    j = int(0)
-    while wp.hash_grid_query_next(q, j):
-        if j != skip:
-            if wp.length(xs - points[j]) < radius:
-                if write != 0:
-                    if wall != 0:
-                        if k < nl.w_cap:
-                            nl.wall[r * nl.w_row + k * nl.w_slot] = j
-                    elif k < nl.f_cap:
-                        nl.fluid[r * nl.f_row + k * nl.f_slot] = j
-                k += 1
-    return k
-
-
-@wp.func
-def cell_centre(xs: wp.vec3, cell: int, width: float):
-    """Centre (m) of the grid cell at offset (cell // 9 − 1, cell // 3 % 3 − 1, cell % 3 − 1) from the
-    cell of ``width`` m holding xs; a query there of reach width/4 visits that cell only."""
-    o = wp.vec3(float(cell // 9 - 1), float((cell // 3) % 3 - 1), float(cell % 3 - 1))
-    base = wp.vec3(wp.floor(xs[0] / width), wp.floor(xs[1] / width), wp.floor(xs[2] / width))
-    return (base + o + wp.vec3(0.5)) * width
-
-
-@wp.func
-def store_counts(nl: NeighborList, r: int, nf: int, nw: int, peak: wp.array(dtype=wp.int32)):
-    nl.fluid_count[r] = wp.min(nf, nl.f_cap)
-    nl.wall_count[r] = wp.min(nw, nl.w_cap)
-    wp.atomic_max(peak, 0, nf)
-    wp.atomic_max(peak, 1, nw)
-
-
-@wp.kernel
-def build_neighbor_lists(
-    nl: NeighborList,
-    x: wp.array(dtype=wp.vec3),
-    bgrid: wp.uint64,
-    xb: wp.array(dtype=wp.vec3),
-    nb: int,
-    radius: float,
-    shifts: wp.array(dtype=wp.vec3),
-    peak: wp.array(dtype=wp.int32),
-):
-    """Row r: the fluid particles j ≠ i and the boundary particles b with |x_i + s − x_j| < radius
-    (m) under some image shift s (both hash grids built on the current positions, cell width
-    ``radius``). Only the first f_cap / w_cap are stored; peak[0], peak[1] = max over rows of the
-    true counts. One thread per row (the CPU's build)."""
-    r = wp.tid()
-    i = wp.hash_grid_point_id(nl.grid, r)
-    cf = int(0)
-    cb = int(0)
-    for s in range(shifts.shape[0]):
-        xs = x[i] + shifts[s]
-        cf = list_candidates(nl, nl.grid, xs, radius, xs, x, i, radius, r, cf, 1, 0)
-        if nb > 0:
-            cb = list_candidates(nl, bgrid, xs, radius, xs, xb, -1, radius, r, cb, 1, 1)
-    store_counts(nl, r, cf, cb, peak)
-
-
-@wp.kernel
-def build_neighbor_lists_tiled(
-    nl: NeighborList,
-    x: wp.array(dtype=wp.vec3),
-    bgrid: wp.uint64,
-    xb: wp.array(dtype=wp.vec3),
-    nb: int,
-    radius: float,
-    shifts: wp.array(dtype=wp.vec3),
-    peak: wp.array(dtype=wp.int32),
-):
-    """The lists of :func:`build_neighbor_lists`, one thread block per row (CUDA's build): the lanes
-    share out the 27 cells around the particle (times the image shifts), count their candidates,
-    take their offsets from a block-wide exclusive scan, and write them (a second walk of their
-    cells), so a row is filled in cell order whatever the block size (the CPU runs blocks of one
-    lane). Launch with ``wp.launch_tiled``."""
-    r, lane = wp.tid()
-    lanes = wp.block_dim()
-    i = wp.hash_grid_point_id(nl.grid, r)
-    cells = 27 * shifts.shape[0]
-    q = 0.25 * radius
-    cf = int(0)
-    cb = int(0)
-    c = lane
-    while c < cells:
-        xs = x[i] + shifts[c // 27]
-        centre = cell_centre(xs, c % 27, radius)
-        cf = list_candidates(nl, nl.grid, centre, q, xs, x, i, radius, r, cf, 0, 0)
-        if nb > 0:
-            cb = list_candidates(nl, bgrid, centre, q, xs, xb, -1, radius, r, cb, 0, 1)
-        c += lanes
-    tf = wp.tile(cf)
-    tb = wp.tile(cb)
-    kf = wp.untile(wp.tile_scan_exclusive(tf))
-    kb = wp.untile(wp.tile_scan_exclusive(tb))
-    nf = wp.tile_sum(tf)[0]
-    nw = wp.tile_sum(tb)[0]
-    c = lane
-    while c < cells:
-        xs = x[i] + shifts[c // 27]
-        centre = cell_centre(xs, c % 27, radius)
-        kf = list_candidates(nl, nl.grid, centre, q, xs, x, i, radius, r, kf, 1, 0)
-        if nb > 0:
-            kb = list_candidates(nl, bgrid, centre, q, xs, xb, -1, radius, r, kb, 1, 1)
-        c += lanes
-    if lane == 0:
-        store_counts(nl, r, nf, nw, peak)
-
-
-@wp.kernel
-def max_displacement(x: wp.array(dtype=wp.vec3), x_ref: wp.array(dtype=wp.vec3), slot: int,
-                     out: wp.array(dtype=float)):
-    """out[slot] = max(out[slot], |x_i − x_ref_i|) (m): how far points moved since the lists were built."""
-    i = wp.tid()
-    wp.atomic_max(out, slot, wp.length(x[i] - x_ref[i]))
-
-
-@wp.kernel
-def lists_stale(moved: wp.array(dtype=float), skin: float, rebuild: wp.array(dtype=wp.int32)):
-    """rebuild[0] = 1 (kept if already set) once lists built with radius H + skin can miss a pair
-    nearer than H: a fluid pair can close by 2·max fluid move, a fluid–wall pair by max fluid move
-    + max wall move (moved[0], moved[1], m). Launched with dim 1."""
-    a = moved[0]
-    if a + wp.max(a, moved[1]) >= skin:
-        rebuild[0] = 1
-
-
-@wp.kernel
-def neighbor_list_rows(grid: wp.uint64, particle: wp.array(dtype=wp.int32)):
-    """particle[r] = the fluid particle whose neighbours are in row r of a NeighborList."""
-    r = wp.tid()
-    particle[r] = wp.hash_grid_point_id(grid, r)
-
-
-# --------------------------------------------------------------------------------------------------
-# boundary particles bound to a triangle mesh
-# --------------------------------------------------------------------------------------------------
-@wp.kernel
-def interpolate_points(
-    p_begin: wp.array(dtype=wp.vec3),
-    p_end: wp.array(dtype=wp.vec3),
-    step: wp.array(dtype=wp.int32),
-    substeps: wp.array(dtype=wp.int32),
-    inv_duration: wp.array(dtype=float),
-    points: wp.array(dtype=wp.vec3),
-    velocities: wp.array(dtype=wp.vec3),
-):
-    """Mesh vertices (m) at the end of sub-step step[0] of substeps[0], i.e. at time fraction
-    s = (step + 1) / substeps of a linear move p_begin → p_end lasting 1/inv_duration[0] s, and their
-    velocity (m/s). step[0] = −1 gives the start (s = 0). The counts live on the device so that one
-    captured CUDA graph serves every sub-step and every sub-step count."""
-    i = wp.tid()
-    s = float(step[0] + 1) / float(substeps[0])
-    a = p_begin[i]
-    b = p_end[i]
-    points[i] = a + (b - a) * s
-    velocities[i] = (b - a) * inv_duration[0]
-
-
-@wp.kernel
-def next_substep(step: wp.array(dtype=wp.int32)):
-    """Advance the device-side sub-step counter by one (launched with dim 1)."""
-    step[0] = step[0] + 1
-
-
-@wp.kernel
-def boundary_from_mesh(
-    mesh_points: wp.array(dtype=wp.vec3),
-    mesh_velocities: wp.array(dtype=wp.vec3),
-    faces: wp.array(dtype=wp.int32),
-    bface: wp.array(dtype=wp.int32),
-    bbary: wp.array(dtype=wp.vec3),
-    offset: int,
-    xb: wp.array(dtype=wp.vec3),
-    vb: wp.array(dtype=wp.vec3),
-):
-    """Boundary particle b (global index offset + b) at barycentric bbary[b] of face bface[b]."""
-    b = wp.tid()
-    f = bface[b]
-    w = bbary[b]
-    i0 = faces[3 * f]
-    i1 = faces[3 * f + 1]
-    i2 = faces[3 * f + 2]
-    xb[offset + b] = w[0] * mesh_points[i0] + w[1] * mesh_points[i1] + w[2] * mesh_points[i2]
-    vb[offset + b] = w[0] * mesh_velocities[i0] + w[1] * mesh_velocities[i1] + w[2] * mesh_velocities[i2]
-
-
-@wp.kernel
-def mark_walls_near_fluid(
-    bgrid: wp.uint64,
-    xb: wp.array(dtype=wp.vec3),
-    x: wp.array(dtype=wp.vec3),
-    reach: float,
-    shifts: wp.array(dtype=wp.vec3),
-    near_fluid: wp.array(dtype=wp.int32),
-):
-    """near_fluid[b] = 1 for every boundary particle b within ``reach`` (m) of fluid particle i (one
-    thread per fluid particle: the liquid is usually far smaller than its walls)."""
-    i = wp.tid()
-    for s in range(shifts.shape[0]):
-        xs = x[i] + shifts[s]
-        q = wp.hash_grid_query(bgrid, xs, reach)
-        b = int(0)
-        while wp.hash_grid_query_next(q, b):
-            if wp.length(xs - xb[b]) < reach:
-                near_fluid[b] = 1
-
-
-@wp.kernel
-def boundary_psi(
-    bgrid: wp.uint64,
-    xb: wp.array(dtype=wp.vec3),
-    rho0: float,
-    H: float,
-    kind: int,
-    shifts: wp.array(dtype=wp.vec3),
-    near_fluid: wp.array(dtype=wp.int32),
-    only_near_fluid: int,
-    psi: wp.array(dtype=float),
-):
-    """ψ_b = rho0 / Σ_k W(x_b − x_k) over boundary particles k (kg); Akinci et al. 2012 eq. 4 (the caller
-    passes γ·ρ0, see warpskin.sph.params.wall_density_scale).
-
-    only_near_fluid = 1 updates only the boundary particles flagged in ``near_fluid`` (by
-    :func:`mark_walls_near_fluid`): the others' ψ is read by nothing — every use (density, the wall
-    pressure and viscous terms, the wall forces) sums over pairs nearer than H — and stays as it was
-    until liquid comes near."""
-    b = wp.hash_grid_point_id(bgrid, wp.tid())  # threads in grid-cell order
-    if only_near_fluid != 0:
-        if near_fluid[b] == 0:
-            return
-    xi = xb[b]
-    w = float(0.0)
-    for s in range(shifts.shape[0]):
-        xs = xi + shifts[s]
-        q = wp.hash_grid_query(bgrid, xs, H)
-        k = int(0)
-        while wp.hash_grid_query_next(q, k):
-            w += kernel_w(wp.length(xs - xb[k]), H, kind)
-    psi[b] = rho0 / w
-
-
-# --------------------------------------------------------------------------------------------------
 # fluid terms
 # --------------------------------------------------------------------------------------------------
 @wp.kernel
@@ -437,15 +99,19 @@ def fluid_density(
 ):
     """ρ_i = m W(0) + Σ_j m W_ij + Σ_b ψ_b W_ib (kg/m³) over the neighbour lists."""
     t = wp.tid()
-    i = wp.hash_grid_point_id(nl.grid, t)
+    i = nl.order[t]
     xi = x[i]
     r_ = mass * kernel_w(0.0, H, kind)
-    for k in range(nl.fluid_count[t]):
+    k = int(0)
+    while k < nl.fluid_count[t]:  # (compiles tighter than range())
         j = fluid_neighbor(nl, t, k)
         r_ += mass * kernel_w(wp.length(separation(xi, x[j], nl.period)), H, kind)
-    for k in range(nl.wall_count[t]):
+        k += 1
+    k = int(0)
+    while k < nl.wall_count[t]:
         b = wall_neighbor(nl, t, k)
         r_ += psi[b] * kernel_w(wp.length(separation(xi, xb[b], nl.period)), H, kind)
+        k += 1
     rho[i] = r_
 
 
@@ -508,23 +174,27 @@ def viscosity_accel(
 
     μ the dynamic viscosity (Pa·s), h = H/2, v_b the wall velocity; μ_w = 0 gives a free-slip wall."""
     t = wp.tid()
-    i = wp.hash_grid_point_id(nl.grid, t)
+    i = nl.order[t]
     xi = x[i]
     vi = v[i]
     ri = rho[i]
     eta2 = 0.01 * 0.25 * H * H
     acc = wp.vec3(0.0)
-    for k in range(nl.fluid_count[t]):
+    k = int(0)
+    while k < nl.fluid_count[t]:
         j = fluid_neighbor(nl, t, k)
         d = separation(xi, x[j], nl.period)
         r = wp.length(d)
         acc += viscous_pair(mass * (mu + mu), ri, rho[j], eta2, d, r, vi - v[j], H, kind)
+        k += 1
     if mu_wall > 0.0:
-        for k in range(nl.wall_count[t]):
+        k = int(0)
+        while k < nl.wall_count[t]:
             b = wall_neighbor(nl, t, k)
             d = separation(xi, xb[b], nl.period)
             r = wp.length(d)
             acc += viscous_pair(psi[b] * (mu + mu_wall), ri, rho0, eta2, d, r, vi - vb[b], H, kind)
+            k += 1
     a[i] = a[i] + acc
 
 
@@ -553,7 +223,7 @@ def pressure_viscosity_accel(
     :func:`viscosity_accel`, bit for bit). The boundary pressure term is Akinci et al. 2012's (the
     wall takes the fluid particle's own pressure). μ = 0 and μ_wall = 0 skip the viscous terms."""
     t = wp.tid()
-    i = wp.hash_grid_point_id(nl.grid, t)
+    i = nl.order[t]
     xi = x[i]
     vi = v[i]
     ri = rho[i]
@@ -562,7 +232,8 @@ def pressure_viscosity_accel(
     eta2 = 0.01 * 0.25 * H * H
     acc_p = wp.vec3(0.0)
     acc_v = wp.vec3(0.0)
-    for k in range(nl.fluid_count[t]):
+    k = int(0)
+    while k < nl.fluid_count[t]:
         j = fluid_neighbor(nl, t, k)
         d = separation(xi, x[j], nl.period)
         r = wp.length(d)
@@ -570,13 +241,16 @@ def pressure_viscosity_accel(
         acc_p += pressure_pair(mass, di, p[j] / (rj * rj), d, r, H, kind)
         if mu > 0.0:
             acc_v += viscous_pair(mass * (mu + mu), ri, rj, eta2, d, r, vi - v[j], H, kind)
-    for k in range(nl.wall_count[t]):
+        k += 1
+    k = int(0)
+    while k < nl.wall_count[t]:
         b = wall_neighbor(nl, t, k)
         d = separation(xi, xb[b], nl.period)
         r = wp.length(d)
         acc_p += pressure_wall(psi[b], dib, d, r, H, kind)
         if mu_wall > 0.0:
             acc_v += viscous_pair(psi[b] * (mu + mu_wall), ri, rho0, eta2, d, r, vi - vb[b], H, kind)
+        k += 1
     a[i] = acc_p + acc_v
 
 
@@ -594,14 +268,16 @@ def xsph_velocity(
 ):
     """XSPH (Monaghan 1989) advection velocity v̂_i = v_i + ε Σ_j 2m/(ρ_i+ρ_j) (v_j − v_i) W_ij (m/s)."""
     t = wp.tid()
-    i = wp.hash_grid_point_id(nl.grid, t)
+    i = nl.order[t]
     xi = x[i]
     vi = v[i]
     dv = wp.vec3(0.0)
-    for k in range(nl.fluid_count[t]):
+    k = int(0)
+    while k < nl.fluid_count[t]:
         j = fluid_neighbor(nl, t, k)
         r = wp.length(separation(xi, x[j], nl.period))
         dv += (2.0 * mass / (rho[i] + rho[j]) * kernel_w(r, H, kind)) * (v[j] - vi)
+        k += 1
     v_adv[i] = vi + eps * dv
 
 
@@ -672,117 +348,6 @@ def integrate_position(
 
 
 @wp.kernel
-def mesh_guard(
-    mesh: wp.uint64,
-    keep_inside: int,
-    margin: float,
-    max_dist: float,
-    no_slip: int,
-    x: wp.array(dtype=wp.vec3),
-    v: wp.array(dtype=wp.vec3),
-    hits: wp.array(dtype=wp.int32),
-):
-    """Position-level guard: a particle on the wrong side of the wall, or nearer than ``margin`` (m),
-    is put back to ``margin`` on the fluid side of the closest point and given the wall velocity
-    (no_slip) or loses its velocity component into the wall relative to the wall (slip).
-
-    keep_inside = 1: the fluid belongs inside the mesh (a container); 0: outside (an obstacle).
-    Only particles within ``max_dist`` (m) of the wall are looked at; the side comes from the
-    angle-weighted pseudo-normal at the closest point (exact for a closed, consistently oriented
-    mesh, edges and corners included, and local: it costs one closest-point query, where the
-    winding number visits the whole mesh — 1.6 of the 2.7 ms of a bolus sub-step on an H100).
-    The leak counter keeps the winding number. hits[0] counts the corrected particles."""
-    i = wp.tid()
-    xi = x[i]
-    q = wp.mesh_query_point_sign_normal(mesh, xi, max_dist)
-    if q.result:
-        cp = wp.mesh_eval_position(mesh, q.face, q.u, q.v)
-        n = wp.mesh_eval_face_normal(mesh, q.face)  # outward for an outward-oriented mesh
-        side = 1.0
-        if keep_inside == 0:
-            side = -1.0
-            n = -n
-        dist = wp.length(xi - cp)
-        sd = dist  # signed distance, > 0 on the wrong side of the wall
-        if q.sign < 0.0:
-            sd = -dist
-        sd = sd * side
-        if sd > -margin:
-            x[i] = cp - n * margin
-            vw = wp.mesh_eval_velocity(mesh, q.face, q.u, q.v)
-            vi = v[i]
-            if no_slip != 0:
-                v[i] = vw
-            else:
-                vn = wp.dot(vi - vw, n)
-                if vn > 0.0:
-                    v[i] = vi - vn * n
-            wp.atomic_add(hits, 0, 1)
-
-
-@wp.kernel
-def count_outside(
-    mesh: wp.uint64,
-    keep_inside: int,
-    max_dist: float,
-    x: wp.array(dtype=wp.vec3),
-    outside: wp.array(dtype=wp.int32),
-    count: wp.array(dtype=wp.int32),
-):
-    """Leak test: outside[i] = 1 if particle i is on the wrong side of the closed mesh; count[0] sums them."""
-    i = wp.tid()
-    q = wp.mesh_query_point_sign_winding_number(mesh, x[i], max_dist)
-    bad = int(0)
-    if q.result:
-        if keep_inside != 0 and q.sign >= 0.0:
-            bad = 1
-        if keep_inside == 0 and q.sign < 0.0:
-            bad = 1
-    elif keep_inside != 0:
-        bad = 1
-    outside[i] = bad
-    if bad != 0:
-        wp.atomic_add(count, 0, 1)
-
-
-@wp.kernel
-def recapture_particles(
-    mesh: wp.uint64,
-    keep_inside: int,
-    margin: float,
-    outside: wp.array(dtype=wp.int32),
-    x: wp.array(dtype=wp.vec3),
-    v: wp.array(dtype=wp.vec3),
-):
-    """Particles flagged in ``outside`` (by :func:`count_outside`) go to ``margin`` (m) on the fluid
-    side of their closest mesh point, with the wall's velocity there."""
-    i = wp.tid()
-    if outside[i] == 0:
-        return
-    q = wp.mesh_query_point_no_sign(mesh, x[i], 1.0e6)
-    if q.result:
-        cp = wp.mesh_eval_position(mesh, q.face, q.u, q.v)
-        n = wp.mesh_eval_face_normal(mesh, q.face)
-        if keep_inside == 0:
-            n = -n
-        x[i] = cp - n * margin
-        v[i] = wp.mesh_eval_velocity(mesh, q.face, q.u, q.v)
-
-
-@wp.kernel
-def signed_distance(mesh: wp.uint64, x: wp.array(dtype=wp.vec3), max_dist: float, out: wp.array(dtype=float)):
-    """out[i] = signed distance (m) of x[i] to the closed mesh, < 0 inside; +max_dist if none is nearer."""
-    i = wp.tid()
-    q = wp.mesh_query_point_sign_winding_number(mesh, x[i], max_dist)
-    d = max_dist
-    if q.result:
-        d = wp.length(x[i] - wp.mesh_eval_position(mesh, q.face, q.u, q.v))
-        if q.sign < 0.0:
-            d = -d
-    out[i] = d
-
-
-@wp.kernel
 def max_speed(v: wp.array(dtype=wp.vec3), out: wp.array(dtype=float)):
     """out[0] = max(out[0], |v_i|) (m/s)."""
     i = wp.tid()
@@ -798,72 +363,3 @@ def find_nonfinite(x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3), first
     s = xi[0] + xi[1] + xi[2] + vi[0] + vi[1] + vi[2]
     if not wp.isfinite(s):
         wp.atomic_min(first, 0, i)
-
-
-# --------------------------------------------------------------------------------------------------
-# two-way coupling: fluid forces on the wall
-# --------------------------------------------------------------------------------------------------
-@wp.kernel
-def wall_forces(
-    bgrid: wp.uint64,
-    xb: wp.array(dtype=wp.vec3),
-    vb: wp.array(dtype=wp.vec3),
-    psi: wp.array(dtype=float),
-    x: wp.array(dtype=wp.vec3),
-    v: wp.array(dtype=wp.vec3),
-    rho: wp.array(dtype=float),
-    p: wp.array(dtype=float),
-    fgrid: wp.uint64,
-    mass: float,
-    mu: float,
-    mu_wall: float,
-    rho0: float,
-    kappa: float,
-    H: float,
-    kind: int,
-    shifts: wp.array(dtype=wp.vec3),
-    fb: wp.array(dtype=wp.vec3),
-):
-    """Force (N) of the fluid on boundary particle b: minus the sum of the boundary pressure and
-    viscous forces that b exerts on its fluid neighbours (the same pair terms as pressure_viscosity_accel and
-    viscosity_accel), so that fluid + wall momentum is conserved."""
-    b = wp.tid()
-    xbb = xb[b]
-    eta2 = 0.01 * 0.25 * H * H
-    f = wp.vec3(0.0)
-    for s in range(shifts.shape[0]):
-        xs = xbb - shifts[s]
-        q = wp.hash_grid_query(fgrid, xs, H)
-        i = int(0)
-        while wp.hash_grid_query_next(q, i):
-            d = x[i] - xs  # x_i − x_b
-            r = wp.length(d)
-            if r < H:
-                g = kernel_grad(d, r, H, kind)
-                pi = p[i]
-                ri = rho[i]
-                # force on fluid particle i from b (pressure), times −1
-                f += mass * psi[b] * kappa * pi / (ri * ri) * g
-                if mu_wall > 0.0:
-                    c = psi[b] * (mu + mu_wall) * wp.dot(d, g) / (ri * rho0 * (r * r + eta2))
-                    f -= mass * c * (v[i] - vb[b])
-    fb[b] = f
-
-
-@wp.kernel
-def scatter_to_vertices(
-    faces: wp.array(dtype=wp.int32),
-    bface: wp.array(dtype=wp.int32),
-    bbary: wp.array(dtype=wp.vec3),
-    fb: wp.array(dtype=wp.vec3),
-    offset: int,
-    fv: wp.array(dtype=wp.vec3),
-):
-    """Vertex forces fv (N) += barycentric shares of the boundary particle forces fb[offset + b]."""
-    b = wp.tid()
-    f = bface[b]
-    w = bbary[b]
-    fk = fb[offset + b]
-    wp.atomic_add(fv, faces[3 * f], w[0] * fk)
-    wp.atomic_add(fv, faces[3 * f + 1], w[1] * fk)
-    wp.atomic_add(fv, faces[3 * f + 2], w[2] * fk)
