@@ -11,7 +11,9 @@ Element data (built in :mod:`warpskin.dynamics.fem`):
   flat index (e·nq + q)·nn + a;
 * ``wdet`` (m·nq): quadrature weight × det(∂X/∂ξ) (m³);
 * ``mat`` (m, 8): material ``[kind, p0..p6]``; kind 0 linear (p0 = μ, p1 = λ), 1 corotated linear
-  (p0 = μ, p1 = λ), 2 Mooney–Rivlin (p0..p5 = C10, C01, C20, C11, C02, κ, in Pa).
+  (p0 = μ, p1 = λ), 2 Mooney–Rivlin (p0..p5 = C10, C01, C20, C11, C02, κ, in Pa; p6 ≠ 0: the bulk term κ/2 (J − 1)² is
+  not evaluated per quadrature point but once per element on the mean dilatation V/V0, by
+  ``element_mean_bulk_force_stiffness``).
 
 Outputs: per-element nodal forces ``f_elem`` (m·nn) vec3 (N), stiffness blocks ``k_elem`` (m·nn·nn)
 mat33 (N/m, flat index (e·nn + a)·nn + b, block ∂²E/∂x_a∂x_b), minimum det F per element ``jmin`` (m).
@@ -199,6 +201,8 @@ def _make_element_kernels(S, nn, nq):
         p3 = mat[e, 4]
         p4 = mat[e, 5]
         p5 = mat[e, 6]
+        if kind == 2 and mat[e, 7] != S(0.0):
+            p5 = S(0.0)  # element-mean bulk: added by element_mean_bulk_force_stiffness
         for a in range(nn):
             f_elem[e * nn + a] = vec3()
             if want_k != 0:
@@ -254,13 +258,16 @@ def _make_element_kernels(S, nn, nq):
     ):
         e = wp.tid()
         kind = int(mat[e, 0])
+        kap = mat[e, 6]
+        if kind == 2 and mat[e, 7] != S(0.0):
+            kap = S(0.0)  # element-mean bulk energy: added by ElementSet.eval_energy
         total = S(0.0)
         for q in range(nq):
             g0 = (e * nq + q) * nn
             F = mat33()
             for a in range(nn):
                 F += wp.outer(x[elem[e, a]], grad[g0 + a])
-            total += wdet[e * nq + q] * energy(F, kind, mat[e, 1], mat[e, 2], mat[e, 3], mat[e, 4], mat[e, 5], mat[e, 6])
+            total += wdet[e * nq + q] * energy(F, kind, mat[e, 1], mat[e, 2], mat[e, 3], mat[e, 4], mat[e, 5], kap)
         out[e] = total
 
     @wp.kernel
@@ -349,7 +356,56 @@ def _make_volume_kernel(S, nn, nq):
                 dvol[e * nn + a] += w * (cof * grad[g0 + a])
         vol[e] = v
 
-    return element_volume_gradient
+    @wp.kernel
+    def element_mean_bulk_force_stiffness(
+        x: wp.array(dtype=vec3),
+        elem: wp.array2d(dtype=wp.int32),
+        grad: wp.array(dtype=vec3),
+        wdet: wp.array(dtype=S),
+        mat: wp.array2d(dtype=S),
+        vol: wp.array(dtype=S),
+        dvol: wp.array(dtype=vec3),
+        want_k: int,
+        f_elem: wp.array(dtype=vec3),
+        k_elem: wp.array(dtype=mat33),
+    ):
+        """Adds the element-mean (mixed, one pressure per element) bulk term of Mooney–Rivlin elements
+        flagged ``mat[e, 7] != 0``: U_e = κ/2 V0 (V/V0 − 1)² with V = ``vol[e]`` and V0 = Σ_q wdet, i.e.
+        the pressure p = κ (V/V0 − 1) (Pa) of ArtiSynth's soft ELEMENT incompressibility (its
+        ``computePressuresAndRinv`` with one pressure value). Force f_a = −p ∂V/∂x_a (``dvol`` from
+        :func:`element_volume_gradient` at the same x); stiffness κ/V0 ∂V/∂x_a ⊗ ∂V/∂x_b (ArtiSynth's
+        Rinv term) + p ∂²V/∂x_a∂x_b, with ∂²V/∂x_a∂x_b = Σ_q w_q J (A Bᵀ − B Aᵀ), A = F⁻ᵀ ∂N_a/∂X,
+        B = F⁻ᵀ ∂N_b/∂X (ArtiSynth's pressure stiffness)."""
+        e = wp.tid()
+        if int(mat[e, 0]) != 2 or mat[e, 7] == S(0.0):
+            return
+        kap = mat[e, 6]
+        v0 = S(0.0)
+        for q in range(nq):
+            v0 += wdet[e * nq + q]
+        p = kap * (vol[e] / v0 - S(1.0))
+        for a in range(nn):
+            f_elem[e * nn + a] -= p * dvol[e * nn + a]
+        if want_k == 0:
+            return
+        for a in range(nn):
+            for b in range(nn):
+                k_elem[(e * nn + a) * nn + b] += (kap / v0) * wp.outer(dvol[e * nn + a], dvol[e * nn + b])
+        for q in range(nq):
+            g0 = (e * nq + q) * nn
+            F = mat33()
+            for a in range(nn):
+                F += wp.outer(x[elem[e, a]], grad[g0 + a])
+            J = wp.determinant(F)
+            FiT = wp.transpose(wp.inverse(F))
+            c = p * wdet[e * nq + q] * J
+            for a in range(nn):
+                A = FiT * grad[g0 + a]
+                for b in range(nn):
+                    B = FiT * grad[g0 + b]
+                    k_elem[(e * nn + a) * nn + b] += c * (wp.outer(A, B) - wp.outer(B, A))
+
+    return element_volume_gradient, element_mean_bulk_force_stiffness
 
 
 #: kernels[(scalar, "tet"|"hex")] = (elastic_force_stiffness, elastic_energy, fibre_force_stiffness)
@@ -358,11 +414,13 @@ for _S, _name in ((wp.float32, "float32"), (wp.float64, "float64")):
     ELEMENT_KERNELS[(_name, "tet")] = _make_element_kernels(_S, 4, 1)
     ELEMENT_KERNELS[(_name, "hex")] = _make_element_kernels(_S, 8, 8)
 
-#: VOLUME_KERNELS[(scalar, "tet"|"hex")] = element_volume_gradient
+#: VOLUME_KERNELS[(scalar, "tet"|"hex")] = element_volume_gradient; BULK_KERNELS[...] =
+#: element_mean_bulk_force_stiffness (the element-mean bulk term, which needs V_e and ∂V_e/∂x)
 VOLUME_KERNELS = {}
+BULK_KERNELS = {}
 for _S, _name in ((wp.float32, "float32"), (wp.float64, "float64")):
-    VOLUME_KERNELS[(_name, "tet")] = _make_volume_kernel(_S, 4, 1)
-    VOLUME_KERNELS[(_name, "hex")] = _make_volume_kernel(_S, 8, 8)
+    for _kind, _nn, _nq in (("tet", 4, 1), ("hex", 8, 8)):
+        VOLUME_KERNELS[(_name, _kind)], BULK_KERNELS[(_name, _kind)] = _make_volume_kernel(_S, _nn, _nq)
 
 
 @wp.kernel

@@ -18,7 +18,8 @@ HEX = (np.array([[0, 1, 2, 3, 4, 5, 6, 7]]),
        np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1.0]]) * 0.01)
 MATERIALS = [LinearMaterial(1e4, 0.3), CorotatedLinearMaterial(1e4, 0.3),
              MooneyRivlinMaterial(C10=1037, C01=200, C20=486, C11=50, C02=30, kappa=10370),
-             NeoHookeanMaterial(mu=3000, kappa=30000)]
+             NeoHookeanMaterial(mu=3000, kappa=30000),
+             MooneyRivlinMaterial(C10=1037, C01=200, C20=486, C11=50, C02=30, kappa=10370, bulk="element")]
 
 
 def _element_set(wp, geom, mat, fibre=False):
@@ -42,7 +43,8 @@ def _eval(wp, es, x):
 
 
 @pytest.mark.parametrize("geom", [TET, HEX], ids=["tet", "hex"])
-@pytest.mark.parametrize("mi", range(len(MATERIALS)), ids=["linear", "corotated", "mooney-rivlin", "neo-hookean"])
+@pytest.mark.parametrize("mi", range(len(MATERIALS)), ids=["linear", "corotated", "mooney-rivlin", "neo-hookean",
+                                                       "mooney-rivlin-mean-bulk"])
 def test_stiffness_matches_finite_differences_and_force_is_minus_energy_gradient(wp, geom, mi):
     mat = MATERIALS[mi]
     el, X = geom
@@ -189,3 +191,40 @@ def test_free_block_falls_with_g_and_keeps_its_shape(wp, mode):
         solver.step(s, s, model.control(), 0.01)
     assert np.allclose(s.node_qd, [0, 0, -9.81 * 0.1], rtol=0, atol=1e-9)
     assert np.abs((s.node_q - s.node_q[0]) - (X - X[0])).max() < 1e-10
+
+
+def test_element_mean_bulk_is_artisynths_one_pressure_per_element(wp):
+    """bulk="element": p = κ (V/V0 − 1) once per element (ArtiSynth's soft ELEMENT incompressibility).
+    Under a homogeneous stretch (J the same at every Gauss point) its force, and its tangent along
+    homogeneous increments, equal those of the per-point bulk κ/2 (J−1)²;
+    under a volume-preserving non-homogeneous (hourglass) deformation its force vanishes while the
+    per-point bulk still resists the intra-element variation of J."""
+    el, X = HEX
+    kw = dict(C10=1037, C20=486, kappa=10370)
+    gauss = _element_set(wp, HEX, MooneyRivlinMaterial(**kw))
+    mean = _element_set(wp, HEX, MooneyRivlinMaterial(**kw, bulk="element"))
+    dev = _element_set(wp, HEX, MooneyRivlinMaterial(**{**kw, "kappa": 0.0}))
+    x = X @ np.diag([1.1, 0.95, 1.02]).T  # homogeneous, J = 1.0659
+    fg, Kg = _eval(wp, gauss, x)
+    fm, Km = _eval(wp, mean, x)
+    assert np.abs(fm - fg).max() <= 1e-9 * np.abs(fg).max()
+    # the tangents differ (rank-1 κ/V0 ∇V∇Vᵀ against κ Σ_q ∇J_q∇J_qᵀ) but agree on homogeneous increments
+    for A in (np.eye(3), np.random.default_rng(3).standard_normal((3, 3))):
+        du = (X @ A.T).ravel()
+        assert np.abs(Km @ du - Kg @ du).max() <= 1e-9 * np.abs(Kg @ du).max()
+    # hourglass mode u_a = s · ξη ζ-sign pattern along x: zero mean dilatation to first order; project the
+    # remaining volume change out by a uniform scaling so V = V0 exactly
+    hg = np.array([1, -1, 1, -1, -1, 1, -1, 1.0])
+    x = X.copy()
+    x[:, 0] += 0.002 * hg
+    vol = lambda y: element_quadrature(y, el)[1].sum()  # noqa: E731
+    c = X.mean(axis=0)
+    x = c + (x - c) * (vol(X) / vol(x)) ** (1 / 3)
+    assert abs(vol(x) / vol(X) - 1) < 1e-12
+    fg, _ = _eval(wp, gauss, x)
+    fm, _ = _eval(wp, mean, x)
+    fd, _ = _eval(wp, dev, x)
+    assert np.abs(fm - fd).max() <= 1e-9 * np.abs(fd).max()  # the mean bulk adds nothing at V = V0
+    assert np.abs(fg - fd).max() > 1e-3 * np.abs(fd).max()  # the per-point bulk does
+    with pytest.raises(InputError, match="bulk"):
+        MooneyRivlinMaterial(C10=1.0, bulk="nodal")

@@ -116,3 +116,44 @@ def test_tongue_ggp_at_full_excitation_holds_without_inversion(wp, airway_data):
     assert abs(_volume_change(wp, m, s)) < 1e-6
     assert s.node_q[919, 0] - m.node_rest[919, 0] < -5e-4
     assert abs(s.node_q[919, 1]) < 1e-4
+
+
+def test_tongue_is_built_as_artisynths_code_builds_it(wp, airway_data):
+    """What ArtiSynth's code does beyond the published parameters (docs/dynamics.md, "What ArtiSynth
+    does"): gravity 9.8 m/s² (dynjaw JawModel, MechModel's default); nodal masses ρ V_e / 8 from every
+    element (FemNode3d.computeMassFromDensity; checked against the element volumes of the loader, an
+    independent computation); the bulk term on the mean dilatation (one pressure per hex, soft
+    incompressibility ELEMENT); the stiffener one step behind the excitations (it runs in
+    BadinJawHyoidTongue.advance before RootModel applies the step's probes)."""
+    import pytest
+
+    from warpskin.errors import InputError
+    from warpskin.io import artisynth as art
+
+    t = art.load_tongue(airway_data)
+    tm = build_tongue(t, scalar="float64")
+    m = tm.model
+    assert np.allclose(m.gravity, [0.0, 0.0, -9.8])
+    vol = t.hex_volumes(method="trilinear")
+    expect = np.bincount(t.hexes.ravel(), weights=np.repeat(1040.0 * vol / 8, 8), minlength=m.node_count)
+    assert np.abs(m.node_mass - expect).max() <= 1e-12 * expect.max()
+    prev = build_tongue(t, scalar="float64", fidelity="previous").model
+    k = expect > 0
+    assert (np.abs(prev.node_mass - expect)[k] / expect[k]).max() > 0.2  # row-sum lumping of warped hexes: 47 %
+    es = m.element_sets[0]
+    assert np.all(es.mat_np[:, 7] == 1.0) and np.all(prev.element_sets[0].mat_np[:, 7] == 0.0)
+    # the stiffener: the first step unstiffened, then each step the previous step's excitations
+    c = m.control()
+    ggp = m.exciter("GGP")
+    elems = t.bundles[t.bundle_index("GGP_L")].elements
+    c10 = es.mat_np[elems, 1].copy()
+    c.exciter_activation[ggp] = 0.5
+    m.stiffening(m, c)
+    assert np.array_equal(es.mat_np[elems, 1], c10)
+    c.exciter_activation[ggp] = 0.0
+    m.stiffening(m, c)
+    assert np.allclose(es.mat_np[elems, 1], c10 * (1 + 9 * 0.5))  # 0.5 from the step before (alone: GGP_L
+    m.stiffening(m, c)                                           # elements listed by GGP_L only here)
+    assert np.array_equal(es.mat_np[elems, 1], c10)
+    with pytest.raises(InputError, match="fidelity"):
+        build_tongue(t, fidelity="exact")

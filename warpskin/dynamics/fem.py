@@ -100,10 +100,15 @@ def _refuse(det, elements, what, tol, name):
         raise MeshError(f"{what}: {name} element {e} (nodes {elements[e].tolist()}) is degenerate (zero volume)")
 
 
-def lumped_mass(elements, wdet, shape, density, n_nodes) -> np.ndarray:
-    """Nodal masses (kg): m_a = Σ_e Σ_q ρ w_q detJ N_a(ξ_q) (row-sum lumping; ρ kg/m³ per element)."""
+def lumped_mass(elements, wdet, shape, density, n_nodes, equal=None) -> np.ndarray:
+    """Nodal masses (kg): m_a = Σ_e Σ_q ρ w_q detJ N_a(ξ_q) (row-sum lumping; ρ kg/m³ per element).
+    Elements flagged in ``equal`` (m,) bool instead give each of their nn nodes ρ V_e / nn (ArtiSynth's
+    ``FemNode3d.computeMassFromDensity``: rest mass / number of nodes)."""
     rho = np.broadcast_to(np.asarray(density, dtype=np.float64), (len(elements),))
     contrib = rho[:, None] * np.einsum("mq,qa->ma", wdet, shape)
+    if equal is not None and np.any(equal):
+        eq = np.asarray(equal, dtype=bool)
+        contrib[eq] = (rho[eq] * wdet[eq].sum(axis=1))[:, None] / elements.shape[1]
     return np.bincount(elements.ravel(), weights=contrib.ravel(), minlength=n_nodes)
 
 
@@ -160,11 +165,26 @@ class ElementSet:
         self.k_elem = wp.zeros(m * self.nn * self.nn, dtype=mat33, device=device)
         self.jmin = wp.zeros(m, dtype=wp.dtype_from_numpy(np_dtype), device=device)
         self.energy = wp.zeros(m, dtype=wp.dtype_from_numpy(np_dtype), device=device)
+        # element-mean bulk (Mooney–Rivlin rows with mat[:, 7] != 0): V_e and ∂V_e/∂x at the launch's x
+        self.rest_volume = np.asarray(wdet, dtype=np.float64).reshape(m, -1).sum(axis=1)
+        self.vol = wp.zeros(m, dtype=wp.dtype_from_numpy(np_dtype), device=device)
+        self.dvol = wp.zeros(m * self.nn, dtype=vec3, device=device)
+        self._update_mean_bulk()
+
+    def _update_mean_bulk(self):
+        self.has_mean_bulk = bool(np.any((self.mat_np[:, 0] == 2) & (self.mat_np[:, 7] != 0)))
 
     def set_material_rows(self, mat: np.ndarray):
         """Replace the material table (m, 8) (e.g. activation stiffening)."""
         self.mat_np = np.ascontiguousarray(mat, dtype=np.float64)
         self.mat.assign(self.mat_np.astype(self.np_dtype))
+        self._update_mean_bulk()
+
+    def _eval_volumes(self, x):
+        from ..kernels import fem as kf
+
+        self.wp.launch(kf.VOLUME_KERNELS[(self.scalar, self.kind)], self.count,
+                       inputs=[x, self.elem, self.grad, self.wdet], outputs=[self.vol, self.dvol], device=self.device)
 
     def eval_force_stiffness(self, x, *, stiffness: bool = True):
         """Launch the elastic (and fibre) force/stiffness kernels at node positions ``x`` (vec3 array, m).
@@ -176,6 +196,13 @@ class ElementSet:
         kel, _, kfib = self.kernels
         wp.launch(kel, self.count, inputs=[x, self.elem, self.grad, self.wdet, self.mat, int(stiffness)],
                   outputs=[self.f_elem, self.k_elem, self.jmin], device=self.device)
+        if self.has_mean_bulk:
+            from ..kernels import fem as kf
+
+            self._eval_volumes(x)
+            wp.launch(kf.BULK_KERNELS[(self.scalar, self.kind)], self.count,
+                      inputs=[x, self.elem, self.grad, self.wdet, self.mat, self.vol, self.dvol, int(stiffness)],
+                      outputs=[self.f_elem, self.k_elem], device=self.device)
         if self.has_fibre:
             wp.launch(kfib, self.count, inputs=[x, self.elem, self.grad, self.wdet, self.fibre, self.fibre_par,
                                                 self.act, int(stiffness)],
@@ -186,7 +213,13 @@ class ElementSet:
         _, ken, _ = self.kernels
         self.wp.launch(ken, self.count, inputs=[x, self.elem, self.grad, self.wdet, self.mat], outputs=[self.energy],
                        device=self.device)
-        return self.energy.numpy().astype(np.float64)
+        out = self.energy.numpy().astype(np.float64)
+        if self.has_mean_bulk:  # κ/2 V0 (V/V0 − 1)² of the flagged rows
+            self._eval_volumes(x)
+            flag = (self.mat_np[:, 0] == 2) & (self.mat_np[:, 7] != 0)
+            v, v0 = self.vol.numpy().astype(np.float64), self.rest_volume
+            out = out + np.where(flag, 0.5 * self.mat_np[:, 6] * v0 * (v / v0 - 1.0) ** 2, 0.0)
+        return out
 
     def triplet_pattern(self):
         """Row/column dof indices (m·nn·nn·9,) of the stiffness blocks, in ``k_elem`` memory order."""

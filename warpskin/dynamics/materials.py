@@ -6,7 +6,8 @@ All moduli in Pa. Energies per unit reference volume (J/m³):
 * :class:`LinearMaterial`: W = μ ε:ε + λ/2 tr(ε)², ε = sym(F) − I (small strain; not rotation invariant).
 * :class:`CorotatedLinearMaterial`: W = μ‖F − R‖² + λ/2 tr(S − I)², F = RS (polar); exact tangent.
 * :class:`MooneyRivlinMaterial`: W = C10(Ī1−3) + C01(Ī2−3) + C20(Ī1−3)² + C11(Ī1−3)(Ī2−3) + C02(Ī2−3)²
-  + κ/2 (J − 1)², with the isochoric invariants Ī1 = J^(−2/3) I1, Ī2 = J^(−4/3) I2.
+  + κ/2 (J − 1)², with the isochoric invariants Ī1 = J^(−2/3) I1, Ī2 = J^(−4/3) I2; with
+  ``bulk="element"`` the bulk term is κ/2 V0 (V/V0 − 1)² per element instead (ArtiSynth's default for hexes).
 * :class:`NeoHookeanMaterial`: the Mooney–Rivlin form with C10 = μ/2 only (isochoric neo-Hookean + bulk).
 """
 
@@ -52,6 +53,10 @@ class MooneyRivlinMaterial:
     C11: float = 0.0
     C02: float = 0.0
     kappa: float = 0.0
+    #: where the bulk term is evaluated: "gauss" κ/2 (J − 1)² at every quadrature point, or "element"
+    #: κ/2 V0 (V/V0 − 1)² once per element on its mean dilatation (one pressure p = κ (V/V0 − 1) per
+    #: element: ArtiSynth's soft incompressibility, method ELEMENT, which its AUTO picks for hexes)
+    bulk: str = "gauss"
     kind = 2
 
     def __post_init__(self):
@@ -59,9 +64,13 @@ class MooneyRivlinMaterial:
             raise InputError(f"Mooney-Rivlin parameters must be finite (got {self})")
         if self.kappa < 0 or self.C10 + self.C01 <= 0:
             raise InputError(f"Mooney-Rivlin needs C10 + C01 > 0 and kappa >= 0 (got {self})")
+        if self.bulk not in ("gauss", "element"):
+            raise InputError(f"Mooney-Rivlin bulk must be 'gauss' (per quadrature point) or 'element' (mean "
+                             f"dilatation, ArtiSynth's soft ELEMENT incompressibility), got {self.bulk!r}")
 
     def row(self) -> np.ndarray:
-        return np.array([self.kind, self.C10, self.C01, self.C20, self.C11, self.C02, self.kappa, 0], dtype=np.float64)
+        return np.array([self.kind, self.C10, self.C01, self.C20, self.C11, self.C02, self.kappa,
+                         1.0 if self.bulk == "element" else 0.0], dtype=np.float64)
 
 
 def NeoHookeanMaterial(mu: float, kappa: float) -> MooneyRivlinMaterial:

@@ -220,7 +220,8 @@ class ModelBuilder:
                 name: str | None = None, incompressibility: str = "off") -> FemHandle:
         """Add an FEM: ``nodes`` (n, 3) m, ``elements`` (m, 4) tets or (m, 8) VTK hexes (0-based, local),
         ``material`` one material or a list per element, ``density`` kg/m³, Rayleigh (α 1/s, β s),
-        ``mass`` "lumped" or "consistent", ``incompressibility`` hard volume constraints "off" (default),
+        ``mass`` "lumped" (row sums of the consistent mass), "equal" (each node ρ V_e / nn of every element,
+        ArtiSynth's lumping) or "consistent", ``incompressibility`` hard volume constraints "off" (default),
         "element" (hexes), "nodal" (tets) or "auto" (ArtiSynth's choice by element type; see
         :mod:`warpskin.dynamics.incompressibility`). Refuses inverted/degenerate elements, naming them."""
         from .incompressibility import resolve_method
@@ -234,8 +235,8 @@ class ModelBuilder:
             raise InputError(f"FEM {name!r}: density must be a number (kg/m^3), got {density!r}") from None
         if not (np.isfinite(density) and density > 0):
             raise InputError(f"FEM {name!r}: density must be finite and > 0 kg/m^3, got {density}")
-        if mass not in ("lumped", "consistent"):
-            raise InputError(f"FEM {name!r}: mass must be 'lumped' or 'consistent', got {mass!r}")
+        if mass not in ("lumped", "equal", "consistent"):
+            raise InputError(f"FEM {name!r}: mass must be 'lumped', 'equal' or 'consistent', got {mass!r}")
         alpha, beta = (float(v) for v in rayleigh)
         if not (np.isfinite(alpha) and np.isfinite(beta)) or alpha < 0 or beta < 0:
             raise InputError(f"FEM {name!r}: Rayleigh coefficients must be >= 0, got {rayleigh}")
@@ -478,7 +479,8 @@ class ModelBuilder:
             shape = parts[0]["shape"]
             rho = np.concatenate([np.full(len(p["elements"]), p["density"]) for p in parts])
             beta = np.concatenate([np.full(len(p["elements"]), p["beta"]) for p in parts])
-            node_mass += femgeo.lumped_mass(el, wdet, shape, rho, n)
+            equal = np.concatenate([np.full(len(p["elements"]), p["mass"] == "equal") for p in parts])
+            node_mass += femgeo.lumped_mass(el, wdet, shape, rho, n, equal=equal)
             cons = np.concatenate([np.full(len(p["elements"]), p["mass"] == "consistent") for p in parts])
             if cons.any():
                 Me = femgeo.consistent_mass_blocks(el[cons], wdet[cons], shape, rho[cons])

@@ -4,7 +4,7 @@
 and builds, in SI units:
 
 * 948 nodes (946 mesh nodes + 2 styloid nodes) at the rest posture, 740 trilinear hexes, Mooney–Rivlin
-  C10 = 1037 Pa, C20 = 486 Pa, κ = 10 370 Pa (κ/2 (J−1)² at each Gauss point), hard incompressibility
+  C10 = 1037 Pa, C20 = 486 Pa, κ = 10 370 Pa (κ/2 V0 (V/V0 − 1)² per element), hard incompressibility
   (ArtiSynth's AUTO → one volume constraint per element), ρ = 1040 kg/m³, Rayleigh α = 40 1/s,
   β = 0.03 s, gravity −z;
 * jaw (59) and hyoid (56) attached nodes and the 2 styloid nodes fixed (the airway demo makes the jaw
@@ -14,7 +14,9 @@ and builds, in SI units:
   :func:`warpskin.io.artisynth.segment_max_forces`;
 * the exciters (11 bilateral + the ``.art`` files): ``control.exciter_activation[model.exciter("GGP")]``;
 * activation stiffening: each element's C10, C20, κ × (1 + 9 a), a = clamped sum of the net bundle
-  excitations of the bundles listing the element.
+  excitations of the bundles listing the element (of the previous step, as ArtiSynth's stiffener);
+* as ArtiSynth's code (``fidelity="artisynth"``): the bulk term on the element's mean dilatation, masses
+  ρ V_e / 8 per node, fibre forces distributed on the tongue.node geometry, gravity 9.8 m/s².
 
 Axes are ArtiSynth's: +x posterior (so anterior motion is −x), +z superior, y lateral.
 """
@@ -26,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import InputError
 from .materials import MooneyRivlinMaterial
 from .model import Model, ModelBuilder
 
@@ -46,9 +49,13 @@ class TongueModel:
     segment_offsets: np.ndarray
 
 
-def build_tongue(data, *, device="cpu", scalar: str = "float32", gravity=(0.0, 0.0, -9.81),
+#: ArtiSynth's gravity (dynjaw JawModel: 9.8 m/s² × 1000 in mm; MechModel's default (0, 0, −9.8))
+TONGUE_GRAVITY = (0.0, 0.0, -9.8)
+
+
+def build_tongue(data, *, device="cpu", scalar: str = "float32", gravity=TONGUE_GRAVITY,
                  stiffening: bool = True, exciter_files: bool = True, incompressibility: str = "auto",
-                 jaw_body=None, extend=None) -> TongueModel:
+                 jaw_body=None, extend=None, fidelity: str = "artisynth") -> TongueModel:
     """Build the tongue model from the airway data folder ``data`` (path) or a parsed ``Tongue``.
 
     ``incompressibility``: hard volume constraints, ArtiSynth's AUTO by default (element constraints on
@@ -57,7 +64,19 @@ def build_tongue(data, *, device="cpu", scalar: str = "float32", gravity=(0.0, 0
     ``jaw_body``: keyword arguments of :meth:`ModelBuilder.add_body` (e.g. a kinematic jaw with a
     ``path``); the jaw-attached nodes are then attached to that body (body 0) instead of fixed.
     ``extend(builder)``, if given, adds further parts (e.g. the soft palate's kinematic nodes) after
-    the tongue, before the model is finalised."""
+    the tongue, before the model is finalised.
+
+    ``fidelity="artisynth"`` (default) reproduces what ArtiSynth's code does beyond the published
+    parameters (docs/dynamics.md, "What ArtiSynth does"): the bulk term on each element's mean dilatation
+    (its soft ELEMENT incompressibility: with the hard constraints on, the material is then purely
+    deviatoric), nodal masses ρ V_e / 8 per node, the fibres' maximum forces distributed on the
+    tongue.node geometry (``setVolumeDepMaxForce`` runs before the rest posture is set), and the
+    stiffening one step behind the excitations (the stiffener runs before the step's input probes).
+    ``fidelity="previous"`` gives the model as it was before these (per-Gauss-point bulk, row-sum
+    masses, forces on the rest geometry, stiffening with the step's own excitations)."""
+    if fidelity not in ("artisynth", "previous"):
+        raise InputError(f"build_tongue: fidelity must be 'artisynth' or 'previous', got {fidelity!r}")
+    art_like = fidelity == "artisynth"
     from ..io import artisynth as art
 
     tongue = art.load_tongue(data, exciter_files=exciter_files) if isinstance(data, (str, os.PathLike)) else data
@@ -65,16 +84,16 @@ def build_tongue(data, *, device="cpu", scalar: str = "float32", gravity=(0.0, 0
     b = ModelBuilder(gravity=gravity)
     fem = b.add_fem(tongue.rest_points, tongue.hexes,
                     MooneyRivlinMaterial(C10=mat.c10, C01=mat.c01, C20=mat.c20, C11=mat.c11, C02=mat.c02,
-                                         kappa=mat.kappa),
+                                         kappa=mat.kappa, bulk="element" if art_like else "gauss"),
                     density=mat.density, rayleigh=(mat.rayleigh_alpha, mat.rayleigh_beta), name="tongue",
-                    incompressibility=incompressibility)
+                    incompressibility=incompressibility, mass="equal" if art_like else "lumped")
     on_jaw = [] if jaw_body is None else [tongue.jaw_nodes]
     fixed = np.unique(np.concatenate([tongue.hyoid_nodes, tongue.styloid_nodes]
                                      + ([] if on_jaw else [tongue.jaw_nodes]))).astype(np.int64)
     b.fix_nodes(fem.nodes(fixed))
     if jaw_body is not None:
         b.attach_nodes_to_body(fem.nodes(np.asarray(tongue.jaw_nodes, dtype=np.int64)), b.add_body(**jaw_body))
-    forces, _ = art.segment_max_forces(tongue)
+    forces, _ = art.segment_max_forces(tongue, tongue.node_file_points if art_like else None)
     offsets = [0]
     for bundle, fseg in zip(tongue.bundles, forces):
         for (n0, n1), fmax in zip(bundle.segments, fseg):
@@ -90,14 +109,19 @@ def build_tongue(data, *, device="cpu", scalar: str = "float32", gravity=(0.0, 0
         extend(b)
     model = b.finalize(device, scalar=scalar)
     if stiffening:
-        model.stiffening = _Stiffener(model, tongue, mats["bundle"], mat.stiffening_gain)
+        model.stiffening = _Stiffener(model, tongue, mats["bundle"], mat.stiffening_gain, lag=art_like)
     return TongueModel(model, tongue, fixed, np.asarray(offsets))
 
 
 class _Stiffener:
-    """ArtiSynth's FemMuscleStiffener: C10, C20, κ of each element × (1 + gain · a_e)."""
+    """ArtiSynth's FemMuscleStiffener: C10, C20, κ of each element × (1 + gain · a_e).
 
-    def __init__(self, model, tongue, bundle_gains, gain):
+    With ``lag`` the activations a_e are those of the previous call (zero at the first): ArtiSynth's
+    ``BadinJawHyoidTongue.advance`` / ``HexTongueDemo.advance`` call ``updateElemStiffnesses`` before
+    ``RootModel.advance`` applies the step's input probes and controllers (at t1), so each step is
+    stiffened with the excitations of the step before."""
+
+    def __init__(self, model, tongue, bundle_gains, gain, lag=False):
         self.es = model.element_sets[0]
         self.base = self.es.mat_np.copy()
         inc = np.zeros((len(tongue.hexes), len(tongue.bundles)))
@@ -105,9 +129,13 @@ class _Stiffener:
             inc[bd.elements, i] = 1.0
         self.incidence, self.bundle_gains, self.gain = inc, bundle_gains, float(gain)
         self.last = None
+        self.lag = bool(lag)
+        self._pending = np.zeros(bundle_gains.shape[1])
 
     def __call__(self, model, control):
         u = np.asarray(control.exciter_activation, dtype=np.float64)
+        if self.lag:
+            u, self._pending = self._pending, u.copy()
         net_bundle = np.clip(self.bundle_gains @ u, 0.0, 1.0)
         a = np.clip(self.incidence @ net_bundle, 0.0, 1.0)
         if self.last is not None and np.array_equal(a, self.last):
