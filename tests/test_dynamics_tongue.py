@@ -157,3 +157,49 @@ def test_tongue_is_built_as_artisynths_code_builds_it(wp, airway_data):
     assert np.array_equal(es.mat_np[elems, 1], c10)
     with pytest.raises(InputError, match="fidelity"):
         build_tongue(t, fidelity="exact")
+
+
+def test_artisynths_rest_posture_keeps_every_element_volume(wp, airway_data):
+    """tongue_rest_il01.txt is a posture ArtiSynth computed (data README 4.3: it differs from tongue.node
+    by 0.76 mm on average, 2.6 mm at most, and is not a rigid motion of it: 1 mm residual after the best
+    rotation). Every hex keeps its tongue.node volume in it to ~1e-11: ArtiSynth held the volume of each
+    element (its hard ELEMENT incompressibility, the constraint φ_e = V_e − V_e0 of warpskin's rows)."""
+    from warpskin.dynamics.incompressibility import IncompressibilityRows
+    from warpskin.io import artisynth as art
+
+    t = art.load_tongue(airway_data)
+    es = build_tongue(t, scalar="float64").model.element_sets[0]
+    rows = IncompressibilityRows(es, np.ones(es.count), np.ones(len(t.rest_points), bool), 3 * len(t.rest_points))
+    v_rest = rows.volumes(wp.array(t.rest_points, dtype=wp.vec3d))
+    v_file = rows.volumes(wp.array(t.node_file_points, dtype=wp.vec3d))
+    assert np.abs(v_rest / v_file - 1).max() < 1e-9
+    d = np.linalg.norm(t.rest_points - t.node_file_points - art.TONGUE_NODE_SHIFT, axis=1)[:946]
+    assert 0.7e-3 < d.mean() < 0.8e-3  # a real change of shape, not round-off
+    R, N = (p[:946] - p[:946].mean(axis=0) for p in (t.rest_points, t.node_file_points))
+    U, _, Vt = np.linalg.svd(N.T @ R)
+    assert np.abs(N @ (U @ Vt) - R).max() > 5e-4  # not a rigid motion either
+
+
+def test_standalone_tongue_sags_as_artisynths_recorded_sty_ramp(wp, airway_data):
+    """ArtiSynth's own record (artisynth_models tongue3d/data/sty: HexTongueDemo in the tongue.node
+    geometry, STY ramped 0 → 1 over 1 s, backward Euler at 10 ms, gravity; docs/experiments/tongue_sty_ramp.py):
+    at t = 0.1 s the tip (919) has sunk 5.00 mm under gravity. warpskin's does the same to 0.3 mm (measured
+    5.06 mm). The posterior motion from STY is not matched: ArtiSynth's tip moves +1.31 mm in x, warpskin's
+    +4.6 mm (2× ArtiSynth's over the ramp, docs/dynamics.md); the record's ArtiSynth version is unknown."""
+    import dataclasses
+
+    from warpskin.io import artisynth as art
+
+    t = art.load_tongue(airway_data)
+    tm = build_tongue(dataclasses.replace(t, rest_points=t.node_file_points.copy()), scalar="float64")
+    m = tm.model
+    solver = ImplicitEulerSolver(m, integrator="backward-euler")
+    s, c = m.state(), m.control()
+    for _ in range(10):
+        c.exciter_activation[m.exciter("STY")] = s.time + 0.01  # the input probe applies at the step's end
+        solver.step(s, s, c, 0.01)
+    tip0, tip_rec = np.array([0.0575741308, 0.0999159955]), np.array([0.05888014920099636, 0.09491641761919413])
+    dz, dz_rec = s.node_q[919, 2] - tip0[1], tip_rec[1] - tip0[1]
+    assert abs(dz - dz_rec) < 3e-4 and dz_rec < -4.9e-3
+    assert abs(s.node_q[919, 1]) < 1e-6
+    assert 3e-3 < s.node_q[919, 0] - tip0[0] < 6e-3  # the x mismatch as measured (ArtiSynth: 1.31 mm)

@@ -4,6 +4,7 @@ volume, and the wall time. Prints one JSON line.
 
     .venv/bin/python docs/experiments/tongue_replay.py [--incomp auto|off] [--integrator trapezoidal|backward-euler]
         [--dt 0.005] [--t-end 1.0] [--contact] [--kkt-reuse 1]
+        [--gravity 9.8] [--fidelity artisynth|previous]
 """
 
 import argparse
@@ -20,11 +21,13 @@ from warpskin.io.swallow_probe import PROBE_FILE, read_swallow_excitations
 NODES = (919, 873, 859)
 
 
-def replay(data, *, incomp="auto", integrator="trapezoidal", dt=0.005, t_end=1.0, contact=False, kkt_reuse=1):
+def replay(data, *, incomp="auto", integrator="trapezoidal", dt=0.005, t_end=1.0, contact=False, kkt_reuse=1,
+           gravity=9.8, fidelity="artisynth"):
     from warpskin.dynamics.solver import ImplicitEulerSolver
 
     data = pathlib.Path(data)
-    tm = build_tongue(data, scalar="float64", incompressibility=incomp)
+    tm = build_tongue(data, scalar="float64", incompressibility=incomp, gravity=(0.0, 0.0, -gravity),
+                      fidelity=fidelity)
     m = tm.model
     sched = read_swallow_excitations(data / PROBE_FILE, m.exciter_names)
     tgt = read_numeric_probe(data / "probes" / "invTargetPos", value_scale=1e-3)
@@ -63,7 +66,9 @@ def replay(data, *, incomp="auto", integrator="trapezoidal", dt=0.005, t_end=1.0
         vols.append(vrows.volumes(wp.array(s.node_q, dtype=wp.vec3d)).sum() / v0 - 1)
     wall = time.perf_counter() - wall
     errs = np.array(errs) * 1e3
-    return dict(incomp=incomp, integrator=integrator, dt=dt, contact=contact, status=status, steps=len(errs),
+    every = max(1, int(round(0.1 / dt)))
+    return dict(incomp=incomp, integrator=integrator, dt=dt, contact=contact, gravity=gravity, fidelity=fidelity,
+                status=status, steps=len(errs), err_every_0p1s_mm=np.round(errs[every - 1::every], 2).tolist(),
                 rms_mm={str(nd): float(np.sqrt((errs[:, i] ** 2).mean())) for i, nd in enumerate(NODES)},
                 max_mm={str(nd): float(errs[:, i].max()) for i, nd in enumerate(NODES)},
                 tip_y_max_mm=float(np.abs(ys).max() * 1e3), tip_y_at_0p1_mm=float(ys[min(len(ys), int(0.1 / dt)) - 1] * 1e3),
@@ -79,6 +84,8 @@ if __name__ == "__main__":
     ap.add_argument("--t-end", type=float, default=1.0)
     ap.add_argument("--contact", action="store_true")
     ap.add_argument("--kkt-reuse", type=int, default=1)
+    ap.add_argument("--gravity", type=float, default=9.8, help="m/s^2 (ArtiSynth: 9.8)")
+    ap.add_argument("--fidelity", default="artisynth", help="build_tongue fidelity: artisynth | previous")
     a = ap.parse_args()
     print(json.dumps(replay(a.data, incomp=a.incomp, integrator=a.integrator, dt=a.dt, t_end=a.t_end,
-                            contact=a.contact, kkt_reuse=a.kkt_reuse)))
+                            contact=a.contact, kkt_reuse=a.kkt_reuse, gravity=a.gravity, fidelity=a.fidelity)))
