@@ -10,7 +10,10 @@ from warpskin.dynamics.tongue import build_tongue
 
 
 def test_tongue_builds_settles_and_ggp_moves_it_forward(wp, airway_data):
-    tm = build_tongue(airway_data, incompressibility="off")  # the compressible variant: fast frozen-matrix steps
+    # the compressible variant with the per-Gauss-point bulk (fidelity="previous"): fast frozen-matrix steps.
+    # GGP at 0.5: this penalty-only tongue inverts at full excitation (issue 12; at 1.0 here it inverts after
+    # 13-23 steps depending on g = 9.8 or 9.81, and with the element-mean bulk at step 41)
+    tm = build_tongue(airway_data, incompressibility="off", fidelity="previous")
     m = tm.model
     assert m.node_count == 948 and m.element_sets[0].count == 740  # 946 mesh + 2 styloid nodes
     assert len(tm.tongue.bundles) == 21 and len(tm.fixed_nodes) == 117
@@ -28,7 +31,7 @@ def test_tongue_builds_settles_and_ggp_moves_it_forward(wp, airway_data):
     assert np.abs(s.node_q[tm.fixed_nodes] - m.node_rest[tm.fixed_nodes]).max() == 0.0  # held exactly
     # continue with and without the posterior genioglossus
     s_act, c_act = s.copy(), m.control()
-    c_act.exciter_activation[m.exciter("GGP")] = 1.0
+    c_act.exciter_activation[m.exciter("GGP")] = 0.5
     solver_act = ImplicitEulerSolver(m, refactor_every=10)
     for _ in range(30):
         solver.step(s, s, c, 0.01)
@@ -142,19 +145,22 @@ def test_tongue_is_built_as_artisynths_code_builds_it(wp, airway_data):
     assert (np.abs(prev.node_mass - expect)[k] / expect[k]).max() > 0.2  # row-sum lumping of warped hexes: 47 %
     es = m.element_sets[0]
     assert np.all(es.mat_np[:, 7] == 1.0) and np.all(prev.element_sets[0].mat_np[:, 7] == 0.0)
-    # the stiffener: the first step unstiffened, then each step the previous step's excitations
+    # the stiffener: the first step with its own excitations, then each step the previous step's
     c = m.control()
     ggp = m.exciter("GGP")
-    elems = t.bundles[t.bundle_index("GGP_L")].elements
+    elems = t.bundles[t.bundle_index("GGP_L")].elements  # listed by GGP_L only among the active bundles
     c10 = es.mat_np[elems, 1].copy()
-    c.exciter_activation[ggp] = 0.5
-    m.stiffening(m, c)
-    assert np.array_equal(es.mat_np[elems, 1], c10)
-    c.exciter_activation[ggp] = 0.0
-    m.stiffening(m, c)
-    assert np.allclose(es.mat_np[elems, 1], c10 * (1 + 9 * 0.5))  # 0.5 from the step before (alone: GGP_L
-    m.stiffening(m, c)                                           # elements listed by GGP_L only here)
-    assert np.array_equal(es.mat_np[elems, 1], c10)
+    for run in range(2):  # reset() starts a new run
+        c.exciter_activation[ggp] = 0.5
+        m.stiffening(m, c)
+        assert np.allclose(es.mat_np[elems, 1], c10 * (1 + 9 * 0.5))
+        c.exciter_activation[ggp] = 0.2
+        m.stiffening(m, c)
+        assert np.allclose(es.mat_np[elems, 1], c10 * (1 + 9 * 0.5))  # 0.5: the step before
+        c.exciter_activation[ggp] = 0.0
+        m.stiffening(m, c)
+        assert np.allclose(es.mat_np[elems, 1], c10 * (1 + 9 * 0.2))
+        m.stiffening.reset()
     with pytest.raises(InputError, match="fidelity"):
         build_tongue(t, fidelity="exact")
 

@@ -25,6 +25,8 @@ def hold(tm, name, level, *, integrator="trapezoidal", dt=0.005, t_end=0.5, kkt_
     from warpskin.dynamics.solver import ImplicitEulerSolver
 
     m = tm.model
+    if m.stiffening is not None:
+        m.stiffening.reset()  # a new run from rest: no excitations from the previous run
     solver = ImplicitEulerSolver(m, integrator=integrator, kkt_reuse=kkt_reuse)
     s, c = m.state(), m.control()
     c.exciter_activation[m.exciter(name)] = level

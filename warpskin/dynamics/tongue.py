@@ -116,10 +116,14 @@ def build_tongue(data, *, device="cpu", scalar: str = "float32", gravity=TONGUE_
 class _Stiffener:
     """ArtiSynth's FemMuscleStiffener: C10, C20, κ of each element × (1 + gain · a_e).
 
-    With ``lag`` the activations a_e are those of the previous call (zero at the first): ArtiSynth's
+    With ``lag`` the activations a_e are those of the previous call: ArtiSynth's
     ``BadinJawHyoidTongue.advance`` / ``HexTongueDemo.advance`` call ``updateElemStiffnesses`` before
     ``RootModel.advance`` applies the step's input probes and controllers (at t1), so each step is
-    stiffened with the excitations of the step before."""
+    stiffened with the excitations of the step before. The first call after construction or
+    :meth:`reset` uses its own excitations: the exciters already hold them when the run starts (as when
+    they are set before pressing play; a probe that starts at t = 0 would leave the first step
+    unstiffened in ArtiSynth — not modelled). Call :meth:`reset` before a new run from rest on the same
+    model."""
 
     def __init__(self, model, tongue, bundle_gains, gain, lag=False):
         self.es = model.element_sets[0]
@@ -130,12 +134,16 @@ class _Stiffener:
         self.incidence, self.bundle_gains, self.gain = inc, bundle_gains, float(gain)
         self.last = None
         self.lag = bool(lag)
-        self._pending = np.zeros(bundle_gains.shape[1])
+        self._pending = None
+
+    def reset(self):
+        """Forget the previous step's excitations (a new run starts)."""
+        self._pending = None
 
     def __call__(self, model, control):
-        u = np.asarray(control.exciter_activation, dtype=np.float64)
+        u = np.asarray(control.exciter_activation, dtype=np.float64).copy()
         if self.lag:
-            u, self._pending = self._pending, u.copy()
+            u, self._pending = (u if self._pending is None else self._pending), u
         net_bundle = np.clip(self.bundle_gains @ u, 0.0, 1.0)
         a = np.clip(self.incidence @ net_bundle, 0.0, 1.0)
         if self.last is not None and np.array_equal(a, self.last):
