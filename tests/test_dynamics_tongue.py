@@ -161,6 +161,10 @@ def test_tongue_is_built_as_artisynths_code_builds_it(wp, airway_data):
         m.stiffening(m, c)
         assert np.allclose(es.mat_np[elems, 1], c10 * (1 + 9 * 0.2))
         m.stiffening.reset()
+    m.stiffening.reset(np.zeros(len(m.exciter_names)))  # a probe-driven run: the first step unstiffened
+    c.exciter_activation[ggp] = 0.5
+    m.stiffening(m, c)
+    assert np.allclose(es.mat_np[elems, 1], c10)
     with pytest.raises(InputError, match="fidelity"):
         build_tongue(t, fidelity="exact")
 

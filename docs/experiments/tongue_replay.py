@@ -43,6 +43,8 @@ def replay(data, *, incomp="auto", integrator="trapezoidal", dt=0.005, t_end=1.0
     else:
         solver = ImplicitEulerSolver(m, **kw)
     s, c = m.state(), m.control()
+    if m.stiffening is not None and getattr(m.stiffening, "lag", False):
+        m.stiffening.reset(np.zeros(len(m.exciter_names)))  # ArtiSynth: the probe is first applied at t1
     es = m.element_sets[0]
     from warpskin.dynamics.incompressibility import IncompressibilityRows
     import warp as wp

@@ -120,10 +120,11 @@ class _Stiffener:
     ``BadinJawHyoidTongue.advance`` / ``HexTongueDemo.advance`` call ``updateElemStiffnesses`` before
     ``RootModel.advance`` applies the step's input probes and controllers (at t1), so each step is
     stiffened with the excitations of the step before. The first call after construction or
-    :meth:`reset` uses its own excitations: the exciters already hold them when the run starts (as when
-    they are set before pressing play; a probe that starts at t = 0 would leave the first step
-    unstiffened in ArtiSynth — not modelled). Call :meth:`reset` before a new run from rest on the same
-    model."""
+    :meth:`reset` uses its own excitations (the exciters already hold them when the run starts, as when
+    they are set before pressing play), or those given to ``reset(initial)``: a probe-driven ArtiSynth run
+    starts from the exciters' initial values (probes are applied only at step ends, ``RootModel.initialize``
+    applies none), e.g. ``reset(np.zeros(n_exciters))`` for the swallow replay. Call :meth:`reset`
+    before a new run from rest on the same model."""
 
     def __init__(self, model, tongue, bundle_gains, gain, lag=False):
         self.es = model.element_sets[0]
@@ -136,9 +137,10 @@ class _Stiffener:
         self.lag = bool(lag)
         self._pending = None
 
-    def reset(self):
-        """Forget the previous step's excitations (a new run starts)."""
-        self._pending = None
+    def reset(self, initial=None):
+        """A new run starts: the first step is stiffened with ``initial`` (n_exciters,) excitations, or with
+        its own if None."""
+        self._pending = None if initial is None else np.asarray(initial, dtype=np.float64).copy()
 
     def __call__(self, model, control):
         u = np.asarray(control.exciter_activation, dtype=np.float64).copy()
