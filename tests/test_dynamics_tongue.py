@@ -134,9 +134,10 @@ def test_tongue_is_built_as_artisynths_code_builds_it(wp, airway_data):
     from warpskin.io import artisynth as art
 
     t = art.load_tongue(airway_data)
-    tm = build_tongue(t, scalar="float64")
+    tm = build_tongue(t, scalar="float64", stiffening_lag=True)
     m = tm.model
     assert np.allclose(m.gravity, [0.0, 0.0, -9.8])
+    assert build_tongue(t).model.stiffening.lag is False  # TrackingController already passes a_prev
     vol = t.hex_volumes(method="trilinear")
     expect = np.bincount(t.hexes.ravel(), weights=np.repeat(1040.0 * vol / 8, 8), minlength=m.node_count)
     assert np.abs(m.node_mass - expect).max() <= 1e-12 * expect.max()
@@ -201,8 +202,10 @@ def test_standalone_tongue_sags_as_artisynths_recorded_sty_ramp(wp, airway_data)
     from warpskin.io import artisynth as art
 
     t = art.load_tongue(airway_data)
-    tm = build_tongue(dataclasses.replace(t, rest_points=t.node_file_points.copy()), scalar="float64")
+    tm = build_tongue(dataclasses.replace(t, rest_points=t.node_file_points.copy()), scalar="float64",
+                      stiffening_lag=True)
     m = tm.model
+    m.stiffening.reset(np.zeros(len(m.exciter_names)))  # the probe-driven run: first step unstiffened
     solver = ImplicitEulerSolver(m, integrator="backward-euler")
     s, c = m.state(), m.control()
     for _ in range(10):

@@ -3,7 +3,7 @@ from rest: does the tongue invert, how far does the tip (919) move, how much doe
 Prints one JSON line per (exciter, level).
 
     .venv/bin/python docs/experiments/tongue_exciters.py [--levels 0.25,0.5,0.75,1.0] [--t-end 0.5]
-        [--incomp auto] [--integrator trapezoidal] [--dt 0.005] [--exciters GGP,GGA]
+        [--incomp auto] [--integrator trapezoidal] [--dt 0.005] [--exciters GGP,GGA] [--pairs STY:1.0,HG:0.5]
 """
 
 import argparse
@@ -55,8 +55,10 @@ if __name__ == "__main__":
     ap.add_argument("--dt", type=float, default=0.005)
     ap.add_argument("--incomp", default="auto")
     ap.add_argument("--integrator", default="trapezoidal")
+    ap.add_argument("--pairs", default="", help="explicit EXCITER:LEVEL list (comma separated), run in this order")
     a = ap.parse_args()
-    tm = build_tongue(a.data, scalar="float64", incompressibility=a.incomp)
-    for name in a.exciters.split(","):
-        for level in (float(v) for v in a.levels.split(",")):
-            print(json.dumps(hold(tm, name, level, integrator=a.integrator, dt=a.dt, t_end=a.t_end)), flush=True)
+    tm = build_tongue(a.data, scalar="float64", incompressibility=a.incomp, stiffening_lag=True)
+    pairs = ([(p.split(":")[0], float(p.split(":")[1])) for p in a.pairs.split(",")] if a.pairs else
+             [(n, float(v)) for n in a.exciters.split(",") for v in a.levels.split(",")])
+    for name, level in pairs:
+        print(json.dumps(hold(tm, name, level, integrator=a.integrator, dt=a.dt, t_end=a.t_end)), flush=True)

@@ -27,7 +27,7 @@ def replay(data, *, incomp="auto", integrator="trapezoidal", dt=0.005, t_end=1.0
 
     data = pathlib.Path(data)
     tm = build_tongue(data, scalar="float64", incompressibility=incomp, gravity=(0.0, 0.0, -gravity),
-                      fidelity=fidelity)
+                      fidelity=fidelity, stiffening_lag=fidelity == "artisynth")  # the probe sets u(t1) before a step
     m = tm.model
     sched = read_swallow_excitations(data / PROBE_FILE, m.exciter_names)
     tgt = read_numeric_probe(data / "probes" / "invTargetPos", value_scale=1e-3)

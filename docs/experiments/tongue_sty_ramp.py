@@ -51,8 +51,9 @@ def run(data, *, dt=0.01, t_end=0.9, integrator="backward-euler", record=None, *
 
     tongue = art.load_tongue(data)
     standalone = dataclasses.replace(tongue, rest_points=tongue.node_file_points.copy())
-    tm = build_tongue(standalone, scalar="float64", gravity=(0.0, 0.0, -9.8), **build_kw)
+    tm = build_tongue(standalone, scalar="float64", gravity=(0.0, 0.0, -9.8), stiffening_lag=True, **build_kw)
     m = tm.model
+    m.stiffening.reset(np.zeros(len(m.exciter_names)))  # probe-driven: the first step sees the initial 0
     solver = ImplicitEulerSolver(m, integrator=integrator)
     s, c = m.state(), m.control()
     j = m.exciter("STY")

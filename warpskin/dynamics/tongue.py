@@ -14,9 +14,10 @@ and builds, in SI units:
   :func:`warpskin.io.artisynth.segment_max_forces`;
 * the exciters (11 bilateral + the ``.art`` files): ``control.exciter_activation[model.exciter("GGP")]``;
 * activation stiffening: each element's C10, C20, κ × (1 + 9 a), a = clamped sum of the net bundle
-  excitations of the bundles listing the element (of the previous step, as ArtiSynth's stiffener);
+  excitations of the bundles listing the element;
 * as ArtiSynth's code (``fidelity="artisynth"``): the bulk term on the element's mean dilatation, masses
-  ρ V_e / 8 per node, fibre forces distributed on the tongue.node geometry, gravity 9.8 m/s².
+  ρ V_e / 8 per node, fibre forces distributed on the tongue.node geometry, gravity 9.8 m/s²
+  (``stiffening_lag=True``: stiffened with the previous step's excitations, as ArtiSynth's stiffener).
 
 Axes are ArtiSynth's: +x posterior (so anterior motion is −x), +z superior, y lateral.
 """
@@ -55,7 +56,8 @@ TONGUE_GRAVITY = (0.0, 0.0, -9.8)
 
 def build_tongue(data, *, device="cpu", scalar: str = "float32", gravity=TONGUE_GRAVITY,
                  stiffening: bool = True, exciter_files: bool = True, incompressibility: str = "auto",
-                 jaw_body=None, extend=None, fidelity: str = "artisynth") -> TongueModel:
+                 jaw_body=None, extend=None, fidelity: str = "artisynth", bulk: str | None = None,
+                 stiffening_lag: bool = False) -> TongueModel:
     """Build the tongue model from the airway data folder ``data`` (path) or a parsed ``Tongue``.
 
     ``incompressibility``: hard volume constraints, ArtiSynth's AUTO by default (element constraints on
@@ -69,11 +71,17 @@ def build_tongue(data, *, device="cpu", scalar: str = "float32", gravity=TONGUE_
     ``fidelity="artisynth"`` (default) reproduces what ArtiSynth's code does beyond the published
     parameters (docs/dynamics.md, "What ArtiSynth does"): the bulk term on each element's mean dilatation
     (its soft ELEMENT incompressibility: with the hard constraints on, the material is then purely
-    deviatoric), nodal masses ρ V_e / 8 per node, the fibres' maximum forces distributed on the
-    tongue.node geometry (``setVolumeDepMaxForce`` runs before the rest posture is set), and the
-    stiffening one step behind the excitations (the stiffener runs before the step's input probes).
+    deviatoric), nodal masses ρ V_e / 8 per node and the fibres' maximum forces distributed on the
+    tongue.node geometry (``setVolumeDepMaxForce`` runs before the rest posture is set).
     ``fidelity="previous"`` gives the model as it was before these (per-Gauss-point bulk, row-sum
-    masses, forces on the rest geometry, stiffening with the step's own excitations)."""
+    masses, forces on the rest geometry). ``bulk`` ("element" or "gauss") overrides the fidelity's bulk
+    term alone (:class:`MooneyRivlinMaterial` ``bulk``).
+
+    ``stiffening_lag=True`` stiffens each step with the excitations of the step before, as ArtiSynth's
+    stiffener does (it runs before the step's input probes are applied): use it when the caller sets
+    each step's own excitations before the step (a replayed probe). :class:`TrackingController` already
+    sets the previous step's excitations before the step (its module docstring), so it needs the
+    default False."""
     if fidelity not in ("artisynth", "previous"):
         raise InputError(f"build_tongue: fidelity must be 'artisynth' or 'previous', got {fidelity!r}")
     art_like = fidelity == "artisynth"
@@ -84,7 +92,7 @@ def build_tongue(data, *, device="cpu", scalar: str = "float32", gravity=TONGUE_
     b = ModelBuilder(gravity=gravity)
     fem = b.add_fem(tongue.rest_points, tongue.hexes,
                     MooneyRivlinMaterial(C10=mat.c10, C01=mat.c01, C20=mat.c20, C11=mat.c11, C02=mat.c02,
-                                         kappa=mat.kappa, bulk="element" if art_like else "gauss"),
+                                         kappa=mat.kappa, bulk=bulk or ("element" if art_like else "gauss")),
                     density=mat.density, rayleigh=(mat.rayleigh_alpha, mat.rayleigh_beta), name="tongue",
                     incompressibility=incompressibility, mass="equal" if art_like else "lumped")
     on_jaw = [] if jaw_body is None else [tongue.jaw_nodes]
@@ -109,7 +117,7 @@ def build_tongue(data, *, device="cpu", scalar: str = "float32", gravity=TONGUE_
         extend(b)
     model = b.finalize(device, scalar=scalar)
     if stiffening:
-        model.stiffening = _Stiffener(model, tongue, mats["bundle"], mat.stiffening_gain, lag=art_like)
+        model.stiffening = _Stiffener(model, tongue, mats["bundle"], mat.stiffening_gain, lag=stiffening_lag)
     return TongueModel(model, tongue, fixed, np.asarray(offsets))
 
 
