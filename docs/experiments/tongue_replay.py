@@ -4,7 +4,7 @@ volume, and the wall time. Prints one JSON line.
 
     .venv/bin/python docs/experiments/tongue_replay.py [--incomp auto|off] [--integrator trapezoidal|backward-euler]
         [--dt 0.005] [--t-end 1.0] [--contact] [--kkt-reuse 1]
-        [--gravity 9.8] [--fidelity artisynth|previous]
+        [--gravity 9.8] [--fidelity artisynth|previous] [--bulk element|gauss]
 """
 
 import argparse
@@ -22,12 +22,12 @@ NODES = (919, 873, 859)
 
 
 def replay(data, *, incomp="auto", integrator="trapezoidal", dt=0.005, t_end=1.0, contact=False, kkt_reuse=1,
-           gravity=9.8, fidelity="artisynth"):
+           gravity=9.8, fidelity="artisynth", bulk=None):
     from warpskin.dynamics.solver import ImplicitEulerSolver
 
     data = pathlib.Path(data)
     tm = build_tongue(data, scalar="float64", incompressibility=incomp, gravity=(0.0, 0.0, -gravity),
-                      fidelity=fidelity, stiffening_lag=fidelity == "artisynth")  # the probe sets u(t1) before a step
+                      fidelity=fidelity, stiffening_lag=fidelity == "artisynth", bulk=bulk)  # the probe sets u(t1) before a step
     m = tm.model
     sched = read_swallow_excitations(data / PROBE_FILE, m.exciter_names)
     tgt = read_numeric_probe(data / "probes" / "invTargetPos", value_scale=1e-3)
@@ -69,7 +69,7 @@ def replay(data, *, incomp="auto", integrator="trapezoidal", dt=0.005, t_end=1.0
     wall = time.perf_counter() - wall
     errs = np.array(errs) * 1e3
     every = max(1, int(round(0.1 / dt)))
-    return dict(incomp=incomp, integrator=integrator, dt=dt, contact=contact, gravity=gravity, fidelity=fidelity,
+    return dict(incomp=incomp, integrator=integrator, dt=dt, contact=contact, gravity=gravity, fidelity=fidelity, bulk=bulk,
                 status=status, steps=len(errs), err_every_0p1s_mm=np.round(errs[every - 1::every], 2).tolist(),
                 rms_mm={str(nd): float(np.sqrt((errs[:, i] ** 2).mean())) for i, nd in enumerate(NODES)},
                 max_mm={str(nd): float(errs[:, i].max()) for i, nd in enumerate(NODES)},
@@ -88,6 +88,8 @@ if __name__ == "__main__":
     ap.add_argument("--kkt-reuse", type=int, default=1)
     ap.add_argument("--gravity", type=float, default=9.8, help="m/s^2 (ArtiSynth: 9.8)")
     ap.add_argument("--fidelity", default="artisynth", help="build_tongue fidelity: artisynth | previous")
+    ap.add_argument("--bulk", default=None, help="override the bulk term: element | gauss")
     a = ap.parse_args()
     print(json.dumps(replay(a.data, incomp=a.incomp, integrator=a.integrator, dt=a.dt, t_end=a.t_end,
-                            contact=a.contact, kkt_reuse=a.kkt_reuse, gravity=a.gravity, fidelity=a.fidelity)))
+                            contact=a.contact, kkt_reuse=a.kkt_reuse, gravity=a.gravity, fidelity=a.fidelity,
+                            bulk=a.bulk)))
