@@ -216,3 +216,28 @@ def test_standalone_tongue_sags_as_artisynths_recorded_sty_ramp(wp, airway_data)
     assert abs(dz - dz_rec) < 3e-4 and dz_rec < -4.9e-3
     assert abs(s.node_q[919, 1]) < 1e-6
     assert 3e-3 < s.node_q[919, 0] - tip0[0] < 6e-3  # the x mismatch as measured (ArtiSynth: 1.31 mm)
+
+
+def test_hg_at_full_excitation_inverts_sooner_without_the_per_point_bulk(wp, airway_data):
+    """Why the faithful tongue inverts more (docs/dynamics.md, "Each exciter alone"): under the hard
+    constraint ArtiSynth's element-mean bulk is zero, so nothing but the deviatoric C10, C20 resists one Gauss
+    point losing volume to its neighbours. HG held at 1.0 inverts an unstiffened element (379, outside HG's
+    element list, 8 HG fibre ends) after one 5 ms step; with the per-Gauss-point bulk κ/2 (J−1)² alone put
+    back (bulk="gauss"), three steps run (it inverts at step 4)."""
+    import pytest
+
+    from warpskin.errors import SimulationError
+
+    for bulk, ok in (("element", False), ("gauss", True)):
+        tm = build_tongue(airway_data, scalar="float64", bulk=bulk)
+        m = tm.model
+        solver = ImplicitEulerSolver(m, integrator="trapezoidal", kkt_reuse=5)
+        s, c = m.state(), m.control()
+        c.exciter_activation[m.exciter("HG")] = 1.0
+        if ok:
+            for _ in range(3):
+                solver.step(s, s, c, 0.005)
+        else:
+            with pytest.raises(SimulationError, match="hex element 379"):
+                for _ in range(3):
+                    solver.step(s, s, c, 0.005)
