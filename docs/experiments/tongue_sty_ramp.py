@@ -9,7 +9,9 @@ with ConstrainedBackwardEuler at 0.01 s, gravity −9.8 m/s² (MechModel's defau
 incompressibility AUTO, activation stiffening on; the jaw/hyoid attachment files are the ones of the
 airway data (the same blobs, data README 3).
 
-Prints one JSON line: the warpskin tip trajectory next to ArtiSynth's at the recorded times.
+Prints one JSON line: the warpskin tip trajectory next to ArtiSynth's at the recorded times (``table_mm``
+rows t, warpskin x y z, ArtiSynth x y z with ``--record`` (a copy of probe_tonguetip.txt), else t, warpskin
+x z, ArtiSynth x z from the 0.1 s rows embedded below).
 
     .venv/bin/python docs/experiments/tongue_sty_ramp.py [--t-end 0.9] [--dt 0.01] [--integrator backward-euler]
 """
@@ -77,8 +79,11 @@ def run(data, *, dt=0.01, t_end=0.9, integrator="backward-euler", record=None, *
         res.update(rms_mm=float(np.sqrt((err ** 2).mean())), max_mm=float(err.max()))
         res["table_mm"] = [[round(float(t[i]), 2), *[round(1e3 * float(v), 2) for v in out[i, 1:]],
                             *[round(1e3 * float(v), 2) for v in ref[i]]] for i in range(0, n, max(1, int(round(0.1 / dt))))]
-    else:
-        res["tip_mm"] = [[round(float(r[0]), 2), *[round(1e3 * float(v), 2) for v in r[1:]]] for r in out[:: max(1, int(round(0.1 / dt)))]]
+    else:  # the 0.1 s rows of the record, embedded above: (t, x, z)
+        every = max(1, int(round(0.1 / dt)))
+        rows = out[::every][: len(ARTISYNTH_STY_TIP)]
+        res["table_mm"] = [[round(float(r[0]), 2), round(1e3 * r[1], 2), round(1e3 * r[3], 2),
+                            round(1e3 * a[1], 2), round(1e3 * a[2], 2)] for r, a in zip(rows, ARTISYNTH_STY_TIP)]
     return res
 
 
