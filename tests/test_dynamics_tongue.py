@@ -10,7 +10,10 @@ from warpskin.dynamics.tongue import build_tongue
 
 
 def test_tongue_builds_settles_and_ggp_moves_it_forward(wp, airway_data):
-    tm = build_tongue(airway_data, incompressibility="off")  # the compressible variant: fast frozen-matrix steps
+    # the compressible variant with the per-Gauss-point bulk (fidelity="previous"): fast frozen-matrix steps.
+    # GGP at 0.5: this penalty-only tongue inverts at full excitation (issue 12; at 1.0 here it inverts after
+    # 13-23 steps depending on g = 9.8 or 9.81, and with the element-mean bulk at step 41)
+    tm = build_tongue(airway_data, incompressibility="off", fidelity="previous")
     m = tm.model
     assert m.node_count == 948 and m.element_sets[0].count == 740  # 946 mesh + 2 styloid nodes
     assert len(tm.tongue.bundles) == 21 and len(tm.fixed_nodes) == 117
@@ -28,7 +31,7 @@ def test_tongue_builds_settles_and_ggp_moves_it_forward(wp, airway_data):
     assert np.abs(s.node_q[tm.fixed_nodes] - m.node_rest[tm.fixed_nodes]).max() == 0.0  # held exactly
     # continue with and without the posterior genioglossus
     s_act, c_act = s.copy(), m.control()
-    c_act.exciter_activation[m.exciter("GGP")] = 1.0
+    c_act.exciter_activation[m.exciter("GGP")] = 0.5
     solver_act = ImplicitEulerSolver(m, refactor_every=10)
     for _ in range(30):
         solver.step(s, s, c, 0.01)
@@ -116,3 +119,125 @@ def test_tongue_ggp_at_full_excitation_holds_without_inversion(wp, airway_data):
     assert abs(_volume_change(wp, m, s)) < 1e-6
     assert s.node_q[919, 0] - m.node_rest[919, 0] < -5e-4
     assert abs(s.node_q[919, 1]) < 1e-4
+
+
+def test_tongue_is_built_as_artisynths_code_builds_it(wp, airway_data):
+    """What ArtiSynth's code does beyond the published parameters (docs/dynamics.md, "What ArtiSynth
+    does"): gravity 9.8 m/s² (dynjaw JawModel, MechModel's default); nodal masses ρ V_e / 8 from every
+    element (FemNode3d.computeMassFromDensity; checked against the element volumes of the loader, an
+    independent computation); the bulk term on the mean dilatation (one pressure per hex, soft
+    incompressibility ELEMENT); the stiffener one step behind the excitations (it runs in
+    BadinJawHyoidTongue.advance before RootModel applies the step's probes)."""
+    import pytest
+
+    from warpskin.errors import InputError
+    from warpskin.io import artisynth as art
+
+    t = art.load_tongue(airway_data)
+    tm = build_tongue(t, scalar="float64", stiffening_lag=True)
+    m = tm.model
+    assert np.allclose(m.gravity, [0.0, 0.0, -9.8])
+    assert build_tongue(t).model.stiffening.lag is False  # TrackingController already passes a_prev
+    vol = t.hex_volumes(method="trilinear")
+    expect = np.bincount(t.hexes.ravel(), weights=np.repeat(1040.0 * vol / 8, 8), minlength=m.node_count)
+    assert np.abs(m.node_mass - expect).max() <= 1e-12 * expect.max()
+    prev = build_tongue(t, scalar="float64", fidelity="previous").model
+    k = expect > 0
+    assert (np.abs(prev.node_mass - expect)[k] / expect[k]).max() > 0.2  # row-sum lumping of warped hexes: 47 %
+    es = m.element_sets[0]
+    assert np.all(es.mat_np[:, 7] == 1.0) and np.all(prev.element_sets[0].mat_np[:, 7] == 0.0)
+    # the stiffener: the first step with its own excitations, then each step the previous step's
+    c = m.control()
+    ggp = m.exciter("GGP")
+    elems = t.bundles[t.bundle_index("GGP_L")].elements  # listed by GGP_L only among the active bundles
+    c10 = es.mat_np[elems, 1].copy()
+    for run in range(2):  # reset() starts a new run
+        c.exciter_activation[ggp] = 0.5
+        m.stiffening(m, c)
+        assert np.allclose(es.mat_np[elems, 1], c10 * (1 + 9 * 0.5))
+        c.exciter_activation[ggp] = 0.2
+        m.stiffening(m, c)
+        assert np.allclose(es.mat_np[elems, 1], c10 * (1 + 9 * 0.5))  # 0.5: the step before
+        c.exciter_activation[ggp] = 0.0
+        m.stiffening(m, c)
+        assert np.allclose(es.mat_np[elems, 1], c10 * (1 + 9 * 0.2))
+        m.stiffening.reset()
+    m.stiffening.reset(np.zeros(len(m.exciter_names)))  # a probe-driven run: the first step unstiffened
+    c.exciter_activation[ggp] = 0.5
+    m.stiffening(m, c)
+    assert np.allclose(es.mat_np[elems, 1], c10)
+    with pytest.raises(InputError, match="fidelity"):
+        build_tongue(t, fidelity="exact")
+
+
+def test_artisynths_rest_posture_keeps_every_element_volume(wp, airway_data):
+    """tongue_rest_il01.txt is a posture ArtiSynth computed (data README 4.3: it differs from tongue.node
+    by 0.76 mm on average, 2.6 mm at most, and is not a rigid motion of it: 1 mm residual after the best
+    rotation). Every hex keeps its tongue.node volume in it to ~1e-11: ArtiSynth held the volume of each
+    element (its hard ELEMENT incompressibility, the constraint φ_e = V_e − V_e0 of warpskin's rows)."""
+    from warpskin.dynamics.incompressibility import IncompressibilityRows
+    from warpskin.io import artisynth as art
+
+    t = art.load_tongue(airway_data)
+    es = build_tongue(t, scalar="float64").model.element_sets[0]
+    rows = IncompressibilityRows(es, np.ones(es.count), np.ones(len(t.rest_points), bool), 3 * len(t.rest_points))
+    v_rest = rows.volumes(wp.array(t.rest_points, dtype=wp.vec3d))
+    v_file = rows.volumes(wp.array(t.node_file_points, dtype=wp.vec3d))
+    assert np.abs(v_rest / v_file - 1).max() < 1e-9
+    d = np.linalg.norm(t.rest_points - t.node_file_points - art.TONGUE_NODE_SHIFT, axis=1)[:946]
+    assert 0.7e-3 < d.mean() < 0.8e-3  # a real change of shape, not round-off
+    R, N = (p[:946] - p[:946].mean(axis=0) for p in (t.rest_points, t.node_file_points))
+    U, _, Vt = np.linalg.svd(N.T @ R)
+    assert np.abs(N @ (U @ Vt) - R).max() > 5e-4  # not a rigid motion either
+
+
+def test_standalone_tongue_sags_as_artisynths_recorded_sty_ramp(wp, airway_data):
+    """ArtiSynth's own record (artisynth_models tongue3d/data/sty: HexTongueDemo in the tongue.node
+    geometry, STY ramped 0 → 1 over 1 s, backward Euler at 10 ms, gravity; docs/experiments/tongue_sty_ramp.py):
+    at t = 0.1 s the tip (919) has sunk 5.00 mm under gravity. warpskin's does the same to 0.3 mm (measured
+    5.06 mm). The posterior motion from STY is not matched: ArtiSynth's tip moves +1.31 mm in x, warpskin's
+    +4.6 mm (2× ArtiSynth's over the ramp, docs/dynamics.md); the record's ArtiSynth version is unknown."""
+    import dataclasses
+
+    from warpskin.io import artisynth as art
+
+    t = art.load_tongue(airway_data)
+    tm = build_tongue(dataclasses.replace(t, rest_points=t.node_file_points.copy()), scalar="float64",
+                      stiffening_lag=True)
+    m = tm.model
+    m.stiffening.reset(np.zeros(len(m.exciter_names)))  # the probe-driven run: first step unstiffened
+    solver = ImplicitEulerSolver(m, integrator="backward-euler")
+    s, c = m.state(), m.control()
+    for _ in range(10):
+        c.exciter_activation[m.exciter("STY")] = s.time + 0.01  # the input probe applies at the step's end
+        solver.step(s, s, c, 0.01)
+    tip0, tip_rec = np.array([0.0575741308, 0.0999159955]), np.array([0.05888014920099636, 0.09491641761919413])
+    dz, dz_rec = s.node_q[919, 2] - tip0[1], tip_rec[1] - tip0[1]
+    assert abs(dz - dz_rec) < 3e-4 and dz_rec < -4.9e-3
+    assert abs(s.node_q[919, 1]) < 1e-6
+    assert 3e-3 < s.node_q[919, 0] - tip0[0] < 6e-3  # the x mismatch as measured (ArtiSynth: 1.31 mm)
+
+
+def test_hg_at_full_excitation_inverts_sooner_without_the_per_point_bulk(wp, airway_data):
+    """Why the faithful tongue inverts more (docs/dynamics.md, "Each exciter alone"): under the hard
+    constraint ArtiSynth's element-mean bulk is zero, so nothing but the deviatoric C10, C20 resists one Gauss
+    point losing volume to its neighbours. HG held at 1.0 inverts an unstiffened element (379, outside HG's
+    element list, 8 HG fibre ends) after one 5 ms step; with the per-Gauss-point bulk κ/2 (J−1)² alone put
+    back (bulk="gauss"), three steps run (it inverts at step 4)."""
+    import pytest
+
+    from warpskin.errors import SimulationError
+
+    for bulk, ok in (("element", False), ("gauss", True)):
+        tm = build_tongue(airway_data, scalar="float64", bulk=bulk)
+        m = tm.model
+        solver = ImplicitEulerSolver(m, integrator="trapezoidal", kkt_reuse=5)
+        s, c = m.state(), m.control()
+        c.exciter_activation[m.exciter("HG")] = 1.0
+        if ok:
+            for _ in range(3):
+                solver.step(s, s, c, 0.005)
+        else:
+            with pytest.raises(SimulationError, match="hex element 379"):
+                for _ in range(3):
+                    solver.step(s, s, c, 0.005)
