@@ -73,6 +73,36 @@ class StepSystem:
         return U, L
 
 
+class _CheckedPardiso:
+    """x = K⁻¹ b with a shared PARDISO handle (:class:`~warpskin.dynamics.pardiso.SymmetricFactorCache`),
+    exact to ``rtol``: the true residual of every solve is checked and refined (4 steps at most), else
+    SimulationError. The handle holds one matrix's factorisation at a time; a solve with an older step's
+    object refactorises it for that step's K (a StepSystem kept past its step stays exact)."""
+
+    def __init__(self, cache, K, rtol):
+        self.cache, self.rtol = cache, rtol
+        self.ldl, self.K = cache.factor(K)
+        cache.owner = self
+
+    def solve(self, b):
+        if getattr(self.cache, "owner", None) is not self:
+            self.ldl, self.K = self.cache.factor(self.K)
+            self.cache.owner = self
+        ldl = self.ldl
+        x = ldl.solve(b)
+        nb = np.linalg.norm(b, axis=0)
+        for _ in range(4):
+            r = b - self.K @ x
+            if np.all(np.linalg.norm(r, axis=0) <= self.rtol * nb):
+                return x
+            x += ldl.solve(r)
+        bad = float(np.max(np.linalg.norm(b - self.K @ x, axis=0) / np.where(nb > 0, nb, 1.0)))
+        if bad <= self.rtol:
+            return x
+        raise SimulationError(f"the PARDISO KKT solve did not converge (relative residual {bad:.3g} > {self.rtol:g} "
+                              f"after refinement; {ldl.perturbed} perturbed pivots): use kkt_backend='superlu'")
+
+
 class LinearSolveMixin:
     #: relative size of the −εI block that keeps the KKT system solvable when constraint rows are redundant
     #: (e.g. Q1-P0 checkerboard pressure modes of a confined hex mesh); like Pardiso's perturbed pivots in
@@ -100,10 +130,32 @@ class LinearSolveMixin:
     kkt_reuse = 1
     kkt_rtol = 1e-9
 
+    #: direct solver of the KKT systems with hard incompressibility: "pardiso" (MKL PARDISO LDLᵀ, the pattern's
+    #: analysis done once and only the numeric factorisation per step; needs pypardiso), "superlu" (SciPy
+    #: SuperLU, ordered and factorised every step: the reference) or "auto" (PARDISO when it is installed)
+    kkt_backend = "auto"
+
+    def _kkt_backend(self):
+        if self.kkt_backend == "auto":
+            from . import pardiso
+
+            return "pardiso" if pardiso.available() else "superlu"
+        return self.kkt_backend
+
     def _factor_kkt(self, K, nc):
-        """LU of a KKT matrix: symmetric-mode MMD ordering without pivoting (fast; the −εI block keeps
-        it quasi-definite) checked by iterative refinement, else SuperLU with partial pivoting. Joint-only
-        systems (no −εI block) keep SuperLU's default."""
+        """Factorisation of a KKT matrix → (object with .solve, refine). With hard incompressibility:
+        PARDISO (``kkt_backend``; residual-checked, see :class:`_CheckedPardiso`) or SuperLU in symmetric
+        mode with MMD ordering and no pivoting (the −εI block keeps it quasi-definite) checked by iterative
+        refinement, else SuperLU with partial pivoting. Joint-only systems (no −εI block) keep SuperLU's
+        default."""
+        if getattr(self, "_incomp", None) and self._kkt_backend() == "pardiso":
+            f = self._pardiso_kkt(K, nc)
+            if f.ldl.perturbed == 0:
+                return f, False
+            # perturbed pivots (redundant constraints, e.g. a confined mesh's checkerboard pressure modes):
+            # refinement would fix the residual but not the multipliers' component along the near-null modes,
+            # which the −εI block sets; SuperLU's unperturbed LDLᵀ below resolves it
+            self.kkt_fallbacks = getattr(self, "kkt_fallbacks", 0) + 1
         if not getattr(self, "_incomp", None):
             try:
                 return spla.splu(K), False
@@ -126,6 +178,25 @@ class LinearSolveMixin:
             raise SimulationError(f"the step's KKT system ({self.nred} dofs, {nc} constraints) is singular ({e}):"
                                   " redundant constraints (joints, or volume constraints of elements whose free"
                                   " dofs are shared)") from e
+
+    def _pardiso_kkt(self, K, nc):
+        """This step's PARDISO factorisation of K (symmetric): the pattern's analysis is kept across steps
+        (redone when the pattern changes; ``kkt_analyses`` counts them)."""
+        from .pardiso import SymmetricFactorCache
+
+        cache = getattr(self, "_pardiso_kkt_cache", None)
+        if cache is None:
+            cache = self._pardiso_kkt_cache = SymmetricFactorCache(mtype=-2, threads=getattr(self, "pardiso_threads", 1))
+        try:
+            return _CheckedPardiso(cache, K, min(self.kkt_rtol, 1e-10))
+        except SimulationError as e:
+            raise SimulationError(f"the step's KKT system ({self.nred} dofs, {nc} constraints): {e}") from e
+
+    @property
+    def kkt_analyses(self):
+        """How many PARDISO symbolic analyses the KKT solves needed (1 while the pattern stays)."""
+        c = getattr(self, "_pardiso_kkt_cache", None)
+        return 0 if c is None else c.analyses
 
     def _kkt_solver(self, K, nc):
         """b ↦ K⁻¹ b for this step's KKT matrix: a fresh factorisation (refined), or, with kkt_reuse > 1,
@@ -186,10 +257,36 @@ class LinearSolveMixin:
         iterative.many = many
         return iterative
 
+    def _kkt_matrix(self, Ared, Gred, reg):
+        """K = [Ã G̃ᵀ; G̃ reg] (CSC). While the patterns of Ã and G̃ repeat (every step of a model whose
+        attachments are fixed), K's pattern is reused and only its values are gathered (no sp.bmat)."""
+        if reg is None:
+            return sp.bmat([[Ared, Gred.T], [Gred, None]], format="csc")
+        Ared = Ared.tocsr()
+        Gred = Gred.tocsr()
+        keys = (Ared.indptr, Ared.indices, Gred.indptr, Gred.indices)
+        c = getattr(self, "_kkt_pattern", None)
+        if c is None or len(c["keys"]) != len(keys) or not all(
+                a.shape == b.shape and np.array_equal(a, b) for a, b in zip(c["keys"], keys)):
+            na, ng = Ared.nnz, Gred.nnz
+            # the pattern with each entry's source index + 1 as its value (no entry is zero, none is dropped)
+            ia = sp.csr_matrix((np.arange(1, na + 1, dtype=np.float64), Ared.indices, Ared.indptr), shape=Ared.shape)
+            ig = sp.csr_matrix((np.arange(na + 1, na + ng + 1, dtype=np.float64), Gred.indices, Gred.indptr),
+                               shape=Gred.shape)
+            ir = sp.diags(np.arange(na + ng + 1, na + ng + Gred.shape[0] + 1, dtype=np.float64))
+            Ki = sp.bmat([[ia, ig.T], [ig, ir]], format="csc")
+            Ki.sort_indices()
+            self._kkt_pattern = c = dict(keys=tuple(k.copy() for k in keys), src=Ki.data.astype(np.int64) - 1,
+                                         indices=Ki.indices, indptr=Ki.indptr, shape=Ki.shape)
+        data = np.concatenate([Ared.data, Gred.data, reg.diagonal()])[c["src"]]
+        K = sp.csc_matrix((data, c["indices"], c["indptr"]), shape=c["shape"])
+        K.has_sorted_indices = True
+        return K
+
     def _make_solver(self, Ared, Gred, G, ub):
         if Gred is not None and Gred.shape[0]:
             nc = Gred.shape[0]
-            K = sp.bmat([[Ared, Gred.T], [Gred, self._kkt_regularisation(Ared, Gred)]], format="csc")
+            K = self._kkt_matrix(Ared, Gred, self._kkt_regularisation(Ared, Gred))
             kkt_solve = self._kkt_solver(K, nc)
             cr = -(G @ ub)
             targets = getattr(self, "_constraint_targets", None)

@@ -18,6 +18,8 @@ symmetric mode, or "superlu" = default COLAMD), and ``"cg"`` (Warp-kernel block-
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import scipy.sparse as sp
 
@@ -44,7 +46,10 @@ class ImplicitEulerSolver(AssemblyMixin, AttachmentMixin, ForcesMixin, JointsMix
     residual and element); ``stabilization`` of hard-incompressibility drift, "projection" (ArtiSynth's
     GlobalMass) or "velocity" (−φ/(θh) in the velocity rows); ``kkt_reuse`` k > 1 reuses a KKT
     (constraint) factorisation for up to k steps as the preconditioner of GMRES on each step's own system
-    (solved to ``kkt_rtol`` = 1e-9, so the step is unchanged; refactorised when GMRES stalls).
+    (solved to ``kkt_rtol`` = 1e-9, so the step is unchanged; refactorised when GMRES stalls);
+    ``kkt_backend`` the KKT factorisation with hard incompressibility: "pardiso" (MKL PARDISO LDLᵀ, symbolic
+    analysis once, numeric factorisation per step; optional dependency pypardiso), "superlu" (SciPy, ordered and
+    factorised every step) or "auto" (PARDISO when installed).
 
     After a step, ``solver.step_system`` (:class:`~warpskin.dynamics.linear_solve.StepSystem`) holds
     that step's factorised system (for extra right-hand sides) and :meth:`exciter_force_columns` the
@@ -55,7 +60,17 @@ class ImplicitEulerSolver(AssemblyMixin, AttachmentMixin, ForcesMixin, JointsMix
                  newton_iterations: int = 1, gyro_iterations: int = 4, projection_iterations: int = 4,
                  cg_rtol: float = 1e-6, cg_max_iter: int = 5000, check_inversion: bool = True,
                  refactor_every: int = 1, assembly: str = "host", integrator: str = "backward-euler",
-                 newton_tol: float | None = None, stabilization: str = "projection", kkt_reuse: int = 1):
+                 newton_tol: float | None = None, stabilization: str = "projection", kkt_reuse: int = 1,
+                 kkt_backend: str = "auto"):
+        if kkt_backend not in ("auto", "pardiso", "superlu"):
+            raise InputError(f"kkt_backend must be 'auto', 'pardiso' or 'superlu', got {kkt_backend!r}")
+        if kkt_backend == "pardiso":
+            from .pardiso import available
+
+            if not available():
+                raise InputError("kkt_backend='pardiso' needs MKL PARDISO: pip install pypardiso (warpskin[fast]), "
+                                 "or use kkt_backend='superlu'")
+        self.kkt_backend = kkt_backend
         if int(kkt_reuse) < 1:
             raise InputError(f"kkt_reuse must be >= 1 (steps a KKT factorisation serves), got {kkt_reuse!r}")
         if integrator not in INTEGRATORS:
@@ -133,6 +148,10 @@ class ImplicitEulerSolver(AssemblyMixin, AttachmentMixin, ForcesMixin, JointsMix
 
             self._device_step = DeviceFemStep(model, rtol=cg_rtol, max_iter=cg_max_iter)
         self.timings = {}
+        #: wall time (s) per phase of the assembled step, summed over steps: "forces" (FEM element kernel,
+        #: fibres, springs, muscles), "assembly" (A, Pᵀ A P, constraint rows), "factor" (KKT / system
+        #: factorisation), "solve" (back-substitutions), "projection" (incompressibility drift); reset freely
+        self.phase_times = dict.fromkeys(("forces", "assembly", "factor", "solve", "projection"), 0.0)
         self.last_cg_iterations = 0
         #: optional callable(**system) -> (ndof,) generalised force (N) or None, called once per linear
         #: solve of a step, after the system is factorised and before it is solved, with the step's
@@ -211,7 +230,9 @@ class ImplicitEulerSolver(AssemblyMixin, AttachmentMixin, ForcesMixin, JointsMix
         self._project_positions(bp, bq)
         self._place_attached(x, bp, bq, s_in.node_q)
         if self._incomp and self.stabilization == "projection":
+            t0 = time.perf_counter()
             self._project_incompressibility(x, bp, bq, s_in, kin, step)
+            self.phase_times["projection"] += time.perf_counter() - t0
         self._record_pressures(h)
         vn = u[: self.n3].reshape(-1, 3).copy()
         for nd, a in m.attachments.items():
@@ -260,6 +281,8 @@ class ImplicitEulerSolver(AssemblyMixin, AttachmentMixin, ForcesMixin, JointsMix
         m = self.model
         th = self.theta
         frozen = self._frozen is not None and step - self._frozen[3] < self.refactor_every
+        pt = self.phase_times
+        t0 = time.perf_counter()
         f, kvals = self._fem_forces(x, step, check, stiffness=not frozen)
         if frozen:  # modified Newton: reuse the last factorised matrix, forces only (backward Euler only)
             A, P, solve_, _ = self._frozen
@@ -280,6 +303,8 @@ class ImplicitEulerSolver(AssemblyMixin, AttachmentMixin, ForcesMixin, JointsMix
         fb[: self.n3] = f
         fb[: self.n3] += (np.repeat(m.node_mass, 3).reshape(-1, 3) * m.gravity).ravel() if m.node_count else 0.0
         line = self._line_forces(x, bp, bq, control, fb, h)
+        t1 = time.perf_counter()
+        pt["forces"] += t1 - t0
         self._force_config = (x.copy(), bp.copy(), bq.copy())
         a_h = th * h  # ∂x⁺/∂u⁺
         # triplet values: vals (matrix), kau (θ² h² K, for the Newton right-hand side), dv (damping C)
@@ -355,10 +380,17 @@ class ImplicitEulerSolver(AssemblyMixin, AttachmentMixin, ForcesMixin, JointsMix
             return None, res
         dyn_bodies = [b for b in np.flatnonzero(self.dyn)]
         self._constraint_targets = targets
-        solve_ = self._make_solver(Ared, None if G is None else G @ P, G, ub)
+        Gred = None if G is None else G @ P
+        t2 = time.perf_counter()
+        pt["assembly"] += t2 - t1
+        solve_ = self._make_solver(Ared, Gred, G, ub)
+        t3 = time.perf_counter()
+        pt["factor"] += t3 - t2
         # the end-of-step forces enter the right-hand side with θ h (h for backward Euler)
         rhs = self._hooked_rhs(solve_, A, P, ub, rhs, x, bp, bq, h, th * h, control, step)
+        t4 = time.perf_counter()
         u_full = self._gyro_solves(solve_, rhs, A, P, ub, s_in, u_n, Iw_n, dyn_bodies, h)
+        pt["solve"] += time.perf_counter() - t4
         if self._has_limits:
             lim = self._violated_limits(bq, theta_rate=lambda row: row @ (th * u_full + (1 - th) * u_n), h=h)
             if lim:  # speculative unilateral limits: stop exactly at the limit this step

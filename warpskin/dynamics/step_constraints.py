@@ -76,27 +76,20 @@ class ConstraintMixin:
     def _project_incompressibility(self, x, bp, bq, s_in, kin, step, iterations=2):
         """Mass-weighted projection onto φ = 0 (ArtiSynth's GlobalMass position correction):
         [M̃ G̃ᵀ; G̃ 0] [Δũ; μ] = [0; −φ(x)], x += P Δũ (attached nodes re-placed); with a diagonal M̃ via
-        the Schur complement (G̃ M̃⁻¹ G̃ᵀ) μ' = −φ (Jacobi-CG), Δũ = M̃⁻¹ G̃ᵀ μ'."""
+        the Schur complement (G̃ M̃⁻¹ G̃ᵀ) μ' = −φ (sparse direct), Δũ = M̃⁻¹ G̃ᵀ μ'."""
         for _ in range(iterations):
             G, phi = self._incomp_rows(x)
             scale = np.abs(np.concatenate([r.rest_volume for r in self._incomp])).max()
             if np.abs(phi).max() <= 1e-12 * scale:
                 break
-            P = self._build_P(x, bp)
-            Mt = self._mass_reduced(P, bq)
+            P, Mt, minv = self._projection_mass(x, bp, bq)
             Gr = (G @ P).tocsr()
             reg = self._kkt_regularisation(Mt, Gr)
-            mdiag = Mt.diagonal()
             try:
-                if (Mt - sp.diags(mdiag)).count_nonzero() == 0:  # diagonal M̃: Schur complement G̃ M̃⁻¹ G̃ᵀ (SPD)
-                    WG = sp.diags(1.0 / mdiag) @ Gr.T
-                    S = (Gr @ WG - reg).tocsr()
-                    sd = S.diagonal()
-                    mu, info = spla.cg(S, -phi, rtol=1e-10, atol=0.0, maxiter=2000,
-                                       M=sp.diags(1.0 / np.where(sd > 0, sd, 1.0)))
-                    if info != 0:
-                        mu = spla.splu(S.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                                       options=dict(SymmetricMode=True)).solve(-phi)
+                if minv is not None:  # diagonal M̃: Schur complement G̃ M̃⁻¹ G̃ᵀ (SPD), factorised (sparse, nc × nc)
+                    WG = Gr.T.multiply(minv[:, None]).tocsc()
+                    S = (Gr @ WG - reg).tocsc()
+                    mu = self._spd_solve(S, -phi)
                     sol = np.asarray(WG @ mu).ravel()
                 else:
                     K = sp.bmat([[Mt, Gr.T], [Gr, reg]], format="csc")
@@ -112,6 +105,42 @@ class ConstraintMixin:
                 bq[b] = quat_mul(quat_exp(du[d[3:]]), bq[b])
                 bq[b] /= np.linalg.norm(bq[b])
             self._place_attached(x, bp, bq, s_in.node_q)
+
+    def _projection_mass(self, x, bp, bq):
+        """(P, M̃ = Pᵀ M P, 1/diag(M̃) when M̃ is diagonal else None), kept while P is constant and no body is
+        dynamic (M̃ then depends on nothing that moves)."""
+        cached = getattr(self, "_proj_mass", None)
+        if cached is not None:
+            return cached
+        P = self._build_P(x, bp)
+        Mt = self._mass_reduced(P, bq)
+        mdiag = Mt.diagonal()
+        minv = 1.0 / mdiag if (Mt - sp.diags(mdiag)).count_nonzero() == 0 else None
+        out = (P, Mt, minv)
+        if self._P_static and not np.any(self.dyn):
+            self._proj_mass = out
+        return out
+
+    def _spd_solve(self, S, b):
+        """S⁻¹ b for the projection's SPD Schur complement S (nc × nc): a sparse LDLᵀ (SuperLU, symmetric
+        mode, no pivoting; or PARDISO's Cholesky with ``kkt_backend`` "pardiso") checked by the residual and refined; it replaces a Jacobi-CG that needed ~200
+        iterations (the Q1-P0 Schur complement is ill-conditioned)."""
+        if self._kkt_backend() == "pardiso":  # Cholesky, the pattern's analysis kept across calls
+            from .pardiso import SymmetricFactorCache
+
+            if getattr(self, "_pardiso_proj_cache", None) is None:
+                self._pardiso_proj_cache = SymmetricFactorCache(mtype=2, threads=getattr(self, "pardiso_threads", 1))
+            lu, S = self._pardiso_proj_cache.factor(S)
+        else:
+            lu = spla.splu(S, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
+        x = lu.solve(b)
+        nb = np.linalg.norm(b)
+        for _ in range(3):
+            r = b - S @ x
+            if not np.linalg.norm(r) > 1e-12 * nb:
+                break
+            x += lu.solve(r)
+        return x
 
     def _mass_reduced(self, P, bq):
         m = self.model

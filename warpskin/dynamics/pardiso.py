@@ -1,0 +1,164 @@
+"""Intel MKL PARDISO (the direct solver ArtiSynth ships) for the step's symmetric systems, through ctypes.
+
+Optional: needs the ``pypardiso`` package (``pip install warpskin[fast]``), whose MKL runtime it loads;
+:func:`available` says whether it is there. One :class:`PardisoLDL` keeps one sparsity pattern: the
+symbolic analysis (METIS nested-dissection ordering, symbolic factorisation) is done once, and
+:meth:`PardisoLDL.factor` refactorises numerically for new values on the same pattern (the step's KKT
+matrix changes every step, its pattern does not).
+
+Settings: real symmetric indefinite (``mtype`` −2, Bunch–Kaufman pivoting within supernodes, with
+symmetric weighted matching and scaling so that 1×1/2×2 pivots pair each pressure with a displacement
+dof: no perturbed pivots on the quasi-definite KKT) or SPD (``mtype`` 2, Cholesky); zero-based CSR
+upper triangle; ``threads`` MKL threads for this solver's calls (default 1: the step on one core).
+"""
+
+from __future__ import annotations
+
+import ctypes
+
+import numpy as np
+
+from ..errors import SimulationError
+
+_LIB = None
+_ERRORS = {-1: "input inconsistent", -2: "not enough memory", -3: "reordering problem",
+           -4: "zero pivot, numerical factorisation or iterative refinement problem", -5: "unclassified (internal) error",
+           -6: "reordering failed", -7: "diagonal matrix is singular", -8: "32-bit integer overflow",
+           -9: "not enough memory for OOC", -10: "error opening OOC files", -11: "read/write error with OOC files"}
+
+
+def _lib():
+    """The MKL runtime's ``pardiso`` entry point (located the way pypardiso locates it), or None."""
+    global _LIB
+    if _LIB is None:
+        try:
+            from pypardiso.pardiso_wrapper import PyPardisoSolver
+
+            lib = PyPardisoSolver().libmkl
+            f = lib.pardiso
+        except Exception:  # pypardiso or MKL absent
+            _LIB = False
+            return None
+        P = ctypes.POINTER
+        i32 = P(ctypes.c_int32)
+        f.argtypes = [P(ctypes.c_int64), i32, i32, i32, i32, i32, ctypes.c_void_p, i32, i32, i32, i32, i32, i32,
+                      ctypes.c_void_p, ctypes.c_void_p, i32]
+        f.restype = None
+        _LIB = (lib, f)
+    return _LIB or None
+
+
+def available() -> bool:
+    """True when MKL PARDISO can be loaded (the ``pypardiso`` package and its MKL runtime)."""
+    return _lib() is not None
+
+
+class PardisoLDL:
+    """Factorisation of a symmetric sparse matrix given by its upper triangle (CSR, sorted indices).
+
+    ``PardisoLDL(U, mtype=-2)`` analyses the pattern of ``U`` (n × n, scipy CSR upper triangle incl. the
+    diagonal) and factorises its values; ``factor(data)`` refactorises new values on the same pattern
+    (``data`` aligned with ``U.indices``); ``solve(b)`` for b (n,) or (n, k). ``perturbed`` is the number
+    of perturbed pivots of the last factorisation (0: an exact LDLᵀ), ``inertia`` (positive, negative)."""
+
+    def __init__(self, U, *, mtype: int = -2, threads: int = 1):
+        lib = _lib()
+        if lib is None:
+            raise SimulationError("MKL PARDISO is not available: pip install pypardiso (warpskin[fast])")
+        self._mkl, self._f = lib
+        self.n = int(U.shape[0])
+        self.mtype = int(mtype)
+        self.threads = int(threads)
+        self.indptr = np.ascontiguousarray(U.indptr, dtype=np.int32)
+        self.indices = np.ascontiguousarray(U.indices, dtype=np.int32)
+        self.pt = np.zeros(64, dtype=np.int64)
+        ip = self.iparm = np.zeros(64, dtype=np.int32)
+        ip[0] = 1  # no solver defaults
+        ip[1] = 2  # METIS nested dissection
+        ip[7] = 0  # no PARDISO iterative refinement (the caller checks the residual)
+        ip[9] = 13 if mtype == -2 else 8  # pivot perturbation 1e-13 (none happen with matching)
+        ip[10] = 1 if mtype == -2 else 0  # scaling
+        ip[12] = 1 if mtype == -2 else 0  # symmetric weighted matching (2×2 pivots pressure–displacement)
+        ip[17] = -1  # report nnz(L)
+        ip[34] = 1  # zero-based indices
+        self._data = None
+        self._call(11, np.zeros(self.n), np.zeros(len(self.indices)))
+        self.nnz_factor = int(ip[17])
+        self.factor(U.data)
+
+    def _call(self, phase, b, data):
+        P = ctypes.POINTER
+        i32 = lambda v: ctypes.byref(ctypes.c_int32(v))  # noqa: E731
+        b = np.asfortranarray(b, dtype=np.float64)
+        x = np.zeros_like(b)
+        err = ctypes.c_int32(0)
+        prev = self._mkl.MKL_Set_Num_Threads_Local(self.threads)
+        try:
+            self._f(self.pt.ctypes.data_as(P(ctypes.c_int64)), i32(1), i32(1), i32(self.mtype), i32(phase), i32(self.n),
+                    data.ctypes.data, self.indptr.ctypes.data_as(P(ctypes.c_int32)),
+                    self.indices.ctypes.data_as(P(ctypes.c_int32)), None, i32(1 if b.ndim == 1 else b.shape[1]),
+                    self.iparm.ctypes.data_as(P(ctypes.c_int32)), i32(0), b.ctypes.data, x.ctypes.data, ctypes.byref(err))
+        finally:
+            self._mkl.MKL_Set_Num_Threads_Local(prev)
+        if err.value != 0:
+            raise SimulationError(f"PARDISO phase {phase} failed ({err.value}: {_ERRORS.get(err.value, 'unknown')}) "
+                                  f"on a {self.n}×{self.n} system")
+        return x
+
+    def factor(self, data):
+        """Numeric refactorisation for new values ``data`` (nnz,) on the analysed pattern."""
+        data = np.ascontiguousarray(data, dtype=np.float64)
+        if len(data) != len(self.indices):
+            raise SimulationError(f"PARDISO: {len(data)} values for a pattern of {len(self.indices)} entries")
+        self._data = data
+        self._call(22, np.zeros(self.n), data)
+        self.perturbed = int(self.iparm[13])
+        self.inertia = (int(self.iparm[21]), int(self.iparm[22]))
+        return self
+
+    def solve(self, b):
+        """x = A⁻¹ b for b (n,) or (n, k) with the last factorisation."""
+        b = np.asarray(b, dtype=np.float64)
+        x = self._call(33, b, self._data)
+        return np.ascontiguousarray(x)
+
+    def __del__(self):
+        try:
+            if self.pt.any():
+                self._call(-1, np.zeros(self.n), np.zeros(1))
+        except Exception:
+            pass
+
+
+class SymmetricFactorCache:
+    """Factorisations of symmetric matrices whose pattern repeats (one step's KKT system after another):
+    ``cache.factor(K)`` for K (n × n, scipy sparse, symmetric) returns a :class:`PardisoLDL` factorised for
+    K, analysing the pattern only when it differs from the last one (``analyses`` counts them)."""
+
+    def __init__(self, *, mtype: int = -2, threads: int = 1):
+        self.mtype, self.threads = int(mtype), int(threads)
+        self.analyses = 0
+        self._pat = None
+
+    def factor(self, K):
+        """(PardisoLDL factorised for K, K as CSC with sorted indices)."""
+        import scipy.sparse as sp
+
+        K = K.tocsc()
+        if not K.has_sorted_indices:
+            K.sort_indices()
+        pc = self._pat
+        same = pc is not None and pc["indptr"].shape == K.indptr.shape and pc["indices"].shape == K.indices.shape \
+            and np.array_equal(pc["indptr"], K.indptr) and np.array_equal(pc["indices"], K.indices)
+        if not same:
+            # K is symmetric: its CSC arrays are those of its CSR, and its CSC lower triangle is the CSR upper one
+            col = np.repeat(np.arange(K.shape[0]), np.diff(K.indptr))
+            mask = K.indices >= col
+            counts = np.bincount(col[mask], minlength=K.shape[0])
+            U = sp.csr_matrix((K.data[mask], K.indices[mask], np.concatenate([[0], np.cumsum(counts)])), shape=K.shape)
+            self._pat = pc = dict(indptr=K.indptr.copy(), indices=K.indices.copy(), mask=mask,
+                                  ldl=PardisoLDL(U, mtype=self.mtype, threads=self.threads))
+            self.analyses += 1
+        else:
+            pc["ldl"].factor(K.data[pc["mask"]])
+        return pc["ldl"], K
