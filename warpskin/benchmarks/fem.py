@@ -7,7 +7,11 @@ Rows:
 * ``step``: one implicit step for 10³–10⁵ nodes: direct (CPU sizes that fit), Warp PCG with host (SciPy)
   assembly (CPU), and Warp PCG with device assembly (element kernels → CSR scatter → PCG all on the device);
 * ``tongue-size``: a 990-node, 720-hex Mooney–Rivlin block (h = 10 ms; the ArtiSynth tongue is 946 nodes,
-  740 hexes), full Newton step and frozen factorisation (refactor every 20 steps), against real time.
+  740 hexes), full Newton step and frozen factorisation (refactor every 20 steps), against real time;
+* ``tongue-step[-contact]-{reference,fast}``: the ArtiSynth tongue itself (hard incompressibility, trapezoidal,
+  5 ms, its swallow's excitations), without and with the maxilla contact: the default solver next to the
+  SciPy SuperLU reference in the same process, with the answer check (:mod:`.fem_tongue`; skipped without
+  the airway data).
 """
 
 from __future__ import annotations
@@ -27,6 +31,12 @@ def add_arguments(parser):
                         help="element counts for the element benchmark (default: by device)")
     parser.add_argument("--nodes", type=int, nargs="*", default=None,
                         help="node counts for the implicit-step benchmark (default: 1e3, 1e4 on CPU; up to 1e5 on CUDA)")
+    parser.add_argument("--tongue-steps", type=int, default=10,
+                        help="timed steps of the ArtiSynth tongue (each path, with and without contact; 0 skips)")
+    parser.add_argument("--data", default="", help="the airway data folder (default: $WARPSKIN_AIRWAY_DATA or "
+                        "../shared/data/artisynth-airway); the tongue rows skip without it")
+    parser.add_argument("--skip", default="", help="comma-separated row groups to leave out: elements, direct, step, "
+                        "tongue-size, tongue-step")
 
 
 def _numpy_mr_force_stiffness(x, elem, grad, wdet):
@@ -171,12 +181,13 @@ def main(args) -> int:
 
     wp = init_warp()
     device = resolve_device(args.device)
+    skip = {k.strip() for k in args.skip.split(",") if k.strip()}
     sizes = args.elements or ([1000, 10000] if not device.is_cuda else [10000, 100000, 1000000])
-    rows = _element_rows(wp, device, sizes, args.repeat)
-    if not device.is_cuda:
+    rows = _element_rows(wp, device, sizes, args.repeat) if "elements" not in skip else []
+    if not device.is_cuda and "direct" not in skip:
         rows += _direct_rows(device)
     nodes = args.nodes or ([1000, 10000] if not device.is_cuda else [1000, 10000, 100000])
-    for n in nodes:
+    for n in (nodes if "step" not in skip else []):
         model = _fem_model(n, device)
         ndof = 3 * model.node_count
         if not device.is_cuda and ndof <= 12000:
@@ -189,19 +200,39 @@ def main(args) -> int:
         t, solver = _time_steps(model, 2, linear_solver="cg", cg_rtol=1e-5, assembly="device")
         rows.append(dict(case="step-cg-device-assembly", size=model.node_count, ms=t * 1e3,
                          cg_iterations=solver.last_cg_iterations))
-    if not device.is_cuda:
+    if not device.is_cuda and "tongue-size" not in skip:
         model = _fem_model(0, device, tongue=True)
         for every in (1, 20):
             t, _ = _time_steps(model, 40, refactor_every=every)
             rows.append(dict(case=f"tongue-size-refactor{every}", size=model.node_count, ms=t * 1e3,
                              real_time_factor=0.01 / t))
+    bad = []
+    if args.tongue_steps > 0 and "tongue-step" not in skip:  # the tongue's solve runs on the host (CPU)
+        from .fem_tongue import find_data, tongue_step_rows
+
+        data = find_data(args.data)
+        for contact in (False, True):
+            t_rows = tongue_step_rows(data, args.tongue_steps, contact=contact)
+            rows += t_rows
+            bad += [r["case"] for r in t_rows if r.get("agree") is False]
     info = machine_info(device)
+    try:
+        import os
+
+        info["load_average"] = os.getloadavg()[0]
+    except OSError:
+        pass
+    if bad:
+        import sys
+
+        print(f"fem: answer check failed: {', '.join(bad)} differ from the SciPy reference (max_rel_diff > 1e-6)",
+              file=sys.stderr)
     if args.json:
         print_results("fem", rows, info, as_json=True)
-        return 0
+        return 1 if bad else 0
     groups = {}
     for r in rows:
         groups.setdefault(tuple(r.keys()), []).append(r)
     for i, g in enumerate(groups.values()):
         print_results("fem", g, info if i == 0 else {}, as_json=False)
-    return 0
+    return 1 if bad else 0

@@ -82,9 +82,14 @@ class PardisoLDL:
         ip[17] = -1  # report nnz(L)
         ip[34] = 1  # zero-based indices
         self._data = None
-        self._call(11, np.zeros(self.n), np.zeros(len(self.indices)))
-        self.nnz_factor = int(ip[17])
+        self.analyse(U.data)
         self.factor(U.data)
+
+    def analyse(self, data):
+        """Symbolic analysis (ordering, symbolic factorisation; with matching, the matching and scaling of
+        these values ``data``), kept for later :meth:`factor` calls."""
+        self._call(11, np.zeros(self.n), np.ascontiguousarray(data, dtype=np.float64))
+        self.nnz_factor = int(self.iparm[17])
 
     def _call(self, phase, b, data):
         P = ctypes.POINTER
@@ -160,5 +165,12 @@ class SymmetricFactorCache:
                                   ldl=PardisoLDL(U, mtype=self.mtype, threads=self.threads))
             self.analyses += 1
         else:
-            pc["ldl"].factor(K.data[pc["mask"]])
+            data = K.data[pc["mask"]]
+            pc["ldl"].factor(data)
+            if pc["ldl"].perturbed and self.mtype == -2:
+                # the matching and scaling (computed in the analysis, from the values then) no longer fit: redo
+                # the analysis for these values
+                pc["ldl"].analyse(data)
+                pc["ldl"].factor(data)
+                self.analyses += 1
         return pc["ldl"], K

@@ -1,0 +1,66 @@
+"""MKL PARDISO (optional, skipped without pypardiso) for the step's KKT systems, against SciPy's direct
+solves: the factorisation of a quasi-definite KKT matrix, the analysis kept across refactorisations, and
+a StepSystem kept past its step still solved with its own step's matrix."""
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from warpskin.dynamics import pardiso
+
+pytestmark = pytest.mark.skipif(not pardiso.available(), reason="pypardiso (MKL PARDISO) not installed")
+
+
+def _kkt(rng, n=60, nc=15, eps=1e-10):
+    B = sp.random(n, n, density=0.08, random_state=rng) + sp.eye(n)
+    A = (B @ B.T + sp.eye(n)).tocsr()  # SPD
+    G = sp.random(nc, n, density=0.2, random_state=rng) + sp.eye(nc, n)
+    return sp.bmat([[A, G.T], [G, -eps * sp.eye(nc)]], format="csc")
+
+
+def test_ldl_of_a_kkt_matrix_matches_scipy():
+    rng = np.random.default_rng(0)
+    K = _kkt(rng)
+    b = rng.standard_normal((K.shape[0], 3))
+    cache = pardiso.SymmetricFactorCache(mtype=-2)
+    ldl, Kc = cache.factor(K)
+    assert ldl.perturbed == 0 and ldl.inertia == (60, 15)  # n positive, nc negative eigenvalues
+    ref = spla.spsolve(K, b)
+    assert np.abs(ldl.solve(b) - ref).max() < 1e-8 * np.abs(ref).max()
+    # new values on the same pattern: refactorised without a new analysis
+    K2 = K.copy()
+    K2.data = K2.data * (1.0 + 0.1 * rng.random(K2.nnz))
+    K2 = (K2 + K2.T) * 0.5
+    ldl2, _ = cache.factor(K2)
+    ref2 = spla.spsolve(K2.tocsc(), b)
+    assert cache.analyses == 1
+    assert np.abs(ldl2.solve(b) - ref2).max() < 1e-8 * np.abs(ref2).max()
+
+
+def test_kept_step_system_solves_its_own_step(wp):
+    """The solver reuses one PARDISO handle; a StepSystem from step k, solved after step k + 1, still uses
+    step k's matrix (it refactorises the handle), so it equals SuperLU's solve of that system."""
+    from warpskin.dynamics.materials import MooneyRivlinMaterial
+    from warpskin.dynamics.meshing import box_hex_mesh
+    from warpskin.dynamics.model import ModelBuilder
+    from warpskin.dynamics.solver import ImplicitEulerSolver
+
+    X, el = box_hex_mesh((3, 2, 2), (0.03, 0.02, 0.02))
+    b = ModelBuilder(gravity=(0, 0, -9.81))
+    b.add_fem(X, el, MooneyRivlinMaterial(C10=1037.0, C20=486.0, kappa=10370.0), density=1040.0,
+              incompressibility="element")
+    b.fix_nodes(np.flatnonzero(X[:, 0] < 1e-9))
+    m = b.finalize("cpu", scalar="float64")
+    fast = ImplicitEulerSolver(m, integrator="trapezoidal", kkt_backend="pardiso")
+    ref = ImplicitEulerSolver(m, integrator="trapezoidal", kkt_backend="superlu")
+    s, s2, c = m.state(), m.state(), m.control()
+    fast.step(s, s, c, 0.005)
+    ref.step(s2, s2, c, 0.005)
+    kept, kept_ref = fast.step_system, ref.step_system
+    fast.step(s, s, c, 0.005)  # the handle now holds step 1's factorisation
+    r = np.random.default_rng(1).standard_normal(kept.A.shape[0]) * 1e-3
+    u, lam = kept.solve(r)
+    u_ref, lam_ref = kept_ref.solve(r)
+    assert np.abs(u - u_ref).max() < 1e-8 * np.abs(u_ref).max()
+    assert np.abs(lam - lam_ref).max() < 1e-6 * np.abs(lam_ref).max()

@@ -1,0 +1,42 @@
+"""`warpskin bench fem`'s tongue-step rows: the default solver's step of the ArtiSynth tongue agrees with
+the SciPy SuperLU reference stepped in the same process (tiny budgets; skipped without the airway data),
+and the rows skip cleanly, as JSON, without the data."""
+
+import argparse
+import json
+
+import numpy as np
+
+from warpskin.benchmarks import fem
+from warpskin.benchmarks.fem_tongue import PHASES, tongue_step_rows
+
+
+def test_tongue_rows_skip_without_data(wp, capsys, tmp_path):
+    p = argparse.ArgumentParser()
+    fem.add_arguments(p)
+    args = p.parse_args(["--json", "--skip", "elements,direct,step,tongue-size", "--tongue-steps", "1",
+                         "--data", str(tmp_path / "absent")])
+    assert fem.main(args) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert [r["case"] for r in out["results"]] == ["tongue-step", "tongue-step-contact"]
+    assert all("no airway data" in r["skipped"] for r in out["results"])
+
+
+def test_tongue_step_agrees_with_the_superlu_reference(wp, airway_data):
+    rows = {r["case"]: r for r in tongue_step_rows(airway_data, 2)}
+    ref, fast = rows["tongue-step-reference"], rows["tongue-step-fast"]
+    assert ref["backend"] == "superlu" and fast["backend"] in ("pardiso", "superlu")
+    # same step to the KKT solve's tolerance (1e-9 relative) over the 3 steps, against the displacement
+    assert fast["agree"] and fast["max_rel_diff"] < 1e-6
+    for r in (ref, fast):
+        assert r["steps"] == 2 and r["ms"] > 0
+        assert 0 < sum(r[f"{ph}_ms"] for ph in PHASES) <= r["ms_mean"] * 1.001
+    if fast["backend"] == "pardiso":
+        assert fast["kkt_analyses"] == 1  # the pattern is analysed once, then only refactorised
+
+
+def test_tongue_step_with_maxilla_contact_agrees(wp, airway_data):
+    rows = {r["case"]: r for r in tongue_step_rows(airway_data, 1, contact=True)}
+    fast = rows["tongue-step-contact-fast"]
+    assert fast["max_contacts"] > 0  # the tongue touches the maxilla within the 4 mm margin from the start
+    assert fast["agree"] and np.isfinite(fast["ms"])
