@@ -307,20 +307,21 @@ class ImplicitEulerSolver(AssemblyMixin, AttachmentMixin, ForcesMixin, JointsMix
         pt["forces"] += t1 - t0
         self._force_config = (x.copy(), bp.copy(), bq.copy())
         a_h = th * h  # ∂x⁺/∂u⁺
-        # triplet values: vals (matrix), kau (θ² h² K, for the Newton right-hand side), dv (damping C)
-        vals = np.empty(len(self._trip_rows))
+        # triplet values: kau (θ² h² K, for the Newton right-hand side), dv (damping C) and mb (mass and body
+        # inertia, on the mass/body triplets only); the matrix is mb + kau + θh dv, summed per CSR entry by T
+        T, T_mb, mb_slices = self._triplet_sums()
         kau = np.zeros(len(self._trip_rows))
         dv = np.zeros(len(self._trip_rows))
+        mb = np.empty(T_mb.shape[1])
         Iw_n = {}
         Mu_n = np.zeros(self.ndof)
         for tag, a, b in self._groups:
             if tag == "mass":
-                vals[a:b] = (1.0 + th * h * self._alpha_trip) * self._mass_vals
+                mb[mb_slices[tag]] = self._mass_vals
                 dv[a:b] = self._alpha_trip * self._mass_vals
             elif tag[0] in ("fem", "fibre"):
                 kv = kvals[tag]
                 beta = self._beta_trip[tag[1] if tag[0] == "fem" else tag]
-                vals[a:b] = th * h * (a_h + beta) * kv
                 kau[a:b] = th * h * a_h * kv
                 dv[a:b] = beta * kv
             elif tag[0] == "body":
@@ -335,7 +336,7 @@ class ImplicitEulerSolver(AssemblyMixin, AttachmentMixin, ForcesMixin, JointsMix
                 Mb = np.zeros((6, 6))
                 Mb[:3, :3] = body.mass * np.eye(3)
                 Mb[3:, 3:] = Iw
-                vals[a:b] = (Mb + th * h * Db).ravel()
+                mb[mb_slices[tag]] = Mb.ravel()
                 dv[a:b] = Db.ravel()
                 d = self._body_dofs(bi)
                 Mu_n[d[:3]] = body.mass * u_n[d[:3]]
@@ -343,25 +344,26 @@ class ImplicitEulerSolver(AssemblyMixin, AttachmentMixin, ForcesMixin, JointsMix
                 fb[d[:3]] += body.mass * m.gravity
             else:
                 K, D = line[tag]
-                vals[a:b] = th * h * (a_h * K + D)
                 kau[a:b] = th * h * a_h * K
                 dv[a:b] = D
         if m.consistent_mass is not None:
             Mu_n[: self.n3] = (1.0 * m.consistent_mass) @ u_n[: self.n3]
         else:
             Mu_n[: self.n3] = np.repeat(m.node_mass, 3) * u_n[: self.n3]
-        data = np.bincount(self._trip_map, weights=vals, minlength=len(self._A_indices))
+        Kd = T @ kau  # θ² h² K per CSR entry
+        Dd = T @ dv  # C per CSR entry
+        data = Kd + th * h * Dd + T_mb @ mb
         A = sp.csr_matrix((data, self._A_indices, self._A_indptr), shape=(self.ndof, self.ndof))
         cache = self._step_cache
         if first:
             cache["f0"] = fb.copy()
-            cache["Cu0"] = (np.bincount(self._trip_rows, weights=dv * u_n[self._trip_cols], minlength=self.ndof)
+            cache["Cu0"] = (sp.csr_matrix((Dd, self._A_indices, self._A_indptr), shape=A.shape) @ u_n
                             if th < 1.0 else None)
         rhs = Mu_n + th * h * fb
         if th < 1.0:
             rhs += (1.0 - th) * h * (cache["f0"] - cache["Cu0"])
         if np.any(u_k):
-            rhs += np.bincount(self._trip_rows, weights=kau * u_k[self._trip_cols], minlength=self.ndof)
+            rhs += sp.csr_matrix((Kd, self._A_indices, self._A_indptr), shape=A.shape) @ u_k
         P = self._build_P(x, bp)
         ub = self._ubar(x, bp, kin)
         Ared = self._reduce(A, P)
@@ -408,6 +410,22 @@ class ImplicitEulerSolver(AssemblyMixin, AttachmentMixin, ForcesMixin, JointsMix
         if self.refactor_every > 1:
             self._frozen = (A, P, solve_, step)
         return u_full, res
+
+    def _triplet_sums(self):
+        """(T (nnz(A), triplets) CSR with T @ w = the per-entry sums of triplet values w, T restricted to the
+        mass and body triplets, {tag: slice of those columns}), built once."""
+        if getattr(self, "_trip_T", None) is None:
+            n = len(self._trip_rows)
+            T = sp.csr_matrix((np.ones(n), (self._trip_map, np.arange(n))), shape=(len(self._A_indices), n))
+            cols, slices, k = [], {}, 0
+            for tag, a, b in self._groups:
+                if tag == "mass" or tag[0] == "body":
+                    cols.append(np.arange(a, b))
+                    slices[tag] = slice(k, k + b - a)
+                    k += b - a
+            idx = np.concatenate(cols) if cols else np.zeros(0, np.int64)
+            self._trip_T = (T, T.tocsc()[:, idx].tocsr(), slices)
+        return self._trip_T
 
     def _element_of(self, node):
         """", element e of set k" naming an element that contains ``node`` (for messages), or ""."""
