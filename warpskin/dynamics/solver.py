@@ -95,8 +95,14 @@ class ImplicitEulerSolver(AssemblyMixin, AttachmentMixin, ForcesMixin, JointsMix
                              "factorisations with the trapezoidal integrator")
         if has_incomp and refactor_every > 1:
             # a frozen matrix would also freeze the volume constraints: reuse the factorisation instead, as the
-            # preconditioner of an exact (GMRES) solve of each step's own KKT system
-            kkt_reuse, refactor_every = max(int(kkt_reuse), int(refactor_every)), 1
+            # preconditioner of an exact (GMRES) solve of each step's own KKT system; with PARDISO a fresh
+            # factorisation is cheaper than that GMRES (tongue swallow: 8-18 iterations at lag 1-4, stalling
+            # past 30 every ~2 steps; docs/dynamics.md), so the step then refactorises
+            from .pardiso import available
+
+            if not (kkt_backend == "pardiso" or (kkt_backend == "auto" and available())):
+                kkt_reuse = max(int(kkt_reuse), int(refactor_every))
+            refactor_every = 1
         if linear_solver not in ("direct", "cg"):
             raise InputError(f"linear_solver must be 'direct' or 'cg', got {linear_solver!r}")
         if direct_method not in ("splu-sym", "superlu"):
