@@ -2,21 +2,19 @@
 the SciPy SuperLU reference stepped in the same process (tiny budgets; skipped without the airway data),
 and the rows skip cleanly, as JSON, without the data."""
 
-import argparse
 import json
 
 import numpy as np
 
-from warpskin.benchmarks import fem
-from warpskin.benchmarks.fem_tongue import PHASES, tongue_step_rows
+from warpskin.benchmarks._fem_tongue import PHASES, tongue_step_rows
 
 
 def test_tongue_rows_skip_without_data(wp, capsys, tmp_path):
-    p = argparse.ArgumentParser()
-    fem.add_arguments(p)
-    args = p.parse_args(["--json", "--skip", "elements,direct,step,tongue-size", "--tongue-steps", "1",
-                         "--data", str(tmp_path / "absent")])
-    assert fem.main(args) == 0
+    from warpskin.cli import build_parser
+
+    args = build_parser().parse_args(["bench", "fem", "--json", "--skip", "elements,direct,step,tongue-size",
+                                      "--tongue-steps", "1", "--data", str(tmp_path / "absent")])
+    assert args.func(args) == 0
     out = json.loads(capsys.readouterr().out)
     assert [r["case"] for r in out["results"]] == ["tongue-step", "tongue-step-contact"]
     assert all("no airway data" in r["skipped"] for r in out["results"])

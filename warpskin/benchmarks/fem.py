@@ -10,7 +10,7 @@ Rows:
   740 hexes), full Newton step and frozen factorisation (refactor every 20 steps), against real time;
 * ``tongue-step[-contact]-{reference,fast}``: the ArtiSynth tongue itself (hard incompressibility, trapezoidal,
   5 ms, its swallow's excitations), without and with the maxilla contact: the default solver next to the
-  SciPy SuperLU reference in the same process, with the answer check (:mod:`.fem_tongue`; skipped without
+  SciPy SuperLU reference in the same process, with the answer check (:mod:`._fem_tongue`; skipped without
   the airway data).
 """
 
@@ -208,7 +208,7 @@ def main(args) -> int:
                              real_time_factor=0.01 / t))
     bad = []
     if args.tongue_steps > 0 and "tongue-step" not in skip:  # the tongue's solve runs on the host (CPU)
-        from .fem_tongue import find_data, tongue_step_rows
+        from ._fem_tongue import find_data, tongue_step_rows
 
         data = find_data(args.data)
         for contact in (False, True):
