@@ -67,7 +67,10 @@ class AttachmentMixin:
             x[nd] = a[3] @ x[a[2]]
 
     def _build_P(self, x, bp):
-        """Sparse P (ndof × nred) for the current configuration."""
+        """Sparse P (ndof × nred) for the current configuration (built once when it cannot change: no node
+        attached to a dynamic body). Callers must not modify it."""
+        if self._P_static and getattr(self, "_P_const", None) is not None:
+            return self._P_const
         m = self.model
         rows, cols, vals = [], [], []
         free = self._red_col >= 0
@@ -87,7 +90,10 @@ class AttachmentMixin:
             vals.append(G.ravel())
         P = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                           shape=(self.ndof, self.nred))
-        return self._embed_map() @ P if self._embedded else P
+        P = self._embed_map() @ P if self._embedded else P
+        if self._P_static:
+            self._P_const = P
+        return P
 
     def _embed_map(self):
         """T (ndof × ndof): identity, with embedded node rows replaced by their masters' weights N."""
