@@ -9,7 +9,7 @@ import scipy.sparse.linalg as spla
 
 from warpskin.dynamics import pardiso
 
-pytestmark = pytest.mark.skipif(not pardiso.available(), reason="pypardiso (MKL PARDISO) not installed")
+needs_pardiso = pytest.mark.skipif(not pardiso.available(), reason="pypardiso (MKL PARDISO) not installed")
 
 
 def _kkt(rng, n=60, nc=15, eps=1e-10):
@@ -19,6 +19,7 @@ def _kkt(rng, n=60, nc=15, eps=1e-10):
     return sp.bmat([[A, G.T], [G, -eps * sp.eye(nc)]], format="csc")
 
 
+@needs_pardiso
 def test_ldl_of_a_kkt_matrix_matches_scipy():
     rng = np.random.default_rng(0)
     K = _kkt(rng)
@@ -38,6 +39,7 @@ def test_ldl_of_a_kkt_matrix_matches_scipy():
     assert np.abs(ldl2.solve(b) - ref2).max() < 1e-8 * np.abs(ref2).max()
 
 
+@needs_pardiso
 def test_kept_step_system_solves_its_own_step(wp):
     """The solver reuses one PARDISO handle; a StepSystem from step k, solved after step k + 1, still uses
     step k's matrix (it refactorises the handle), so it equals SuperLU's solve of that system."""
@@ -64,3 +66,41 @@ def test_kept_step_system_solves_its_own_step(wp):
     u_ref, lam_ref = kept_ref.solve(r)
     assert np.abs(u - u_ref).max() < 1e-8 * np.abs(u_ref).max()
     assert np.abs(lam - lam_ref).max() < 1e-6 * np.abs(lam_ref).max()
+
+
+def test_unknown_kkt_backend_is_refused(wp):
+    from warpskin.dynamics.meshing import box_hex_mesh
+    from warpskin.dynamics.materials import MooneyRivlinMaterial
+    from warpskin.dynamics.model import ModelBuilder
+    from warpskin.dynamics.solver import ImplicitEulerSolver
+    from warpskin.errors import InputError
+
+    X, el = box_hex_mesh((1, 1, 1), (0.01, 0.01, 0.01))
+    b = ModelBuilder()
+    b.add_fem(X, el, MooneyRivlinMaterial(C10=1037.0, C20=486.0, kappa=10370.0), density=1040.0)
+    with pytest.raises(InputError, match="kkt_backend must be 'auto', 'pardiso' or 'superlu', got 'mumps'"):
+        ImplicitEulerSolver(b.finalize("cpu"), kkt_backend="mumps")
+
+
+def test_without_pardiso_auto_is_superlu(wp, monkeypatch):
+    """Without pypardiso (simulated) "auto" steps with SuperLU and "pardiso" is refused with the fix."""
+    from warpskin.dynamics.materials import MooneyRivlinMaterial
+    from warpskin.dynamics.meshing import box_hex_mesh
+    from warpskin.dynamics.model import ModelBuilder
+    from warpskin.dynamics.solver import ImplicitEulerSolver
+    from warpskin.errors import InputError
+
+    monkeypatch.setattr(pardiso, "_LIB", False)
+    X, el = box_hex_mesh((2, 2, 2), (0.02, 0.02, 0.02))
+    b = ModelBuilder(gravity=(0, 0, -9.81))
+    b.add_fem(X, el, MooneyRivlinMaterial(C10=1037.0, C20=486.0, kappa=10370.0), density=1040.0,
+              incompressibility="element")
+    b.fix_nodes(np.flatnonzero(X[:, 2] < 1e-9))
+    m = b.finalize("cpu", scalar="float64")
+    with pytest.raises(InputError, match="pip install pypardiso"):
+        ImplicitEulerSolver(m, kkt_backend="pardiso")
+    sv = ImplicitEulerSolver(m, integrator="trapezoidal")
+    s, c = m.state(), m.control()
+    sv.step(s, s, c, 0.005)
+    assert sv._kkt_backend() == "superlu" and sv.kkt_analyses == 0
+    assert np.abs(s.node_q - m.node_rest).max() > 0  # it moved under gravity

@@ -134,6 +134,9 @@ class LinearSolveMixin:
     #: analysis done once and only the numeric factorisation per step; needs pypardiso), "superlu" (SciPy
     #: SuperLU, ordered and factorised every step: the reference) or "auto" (PARDISO when it is installed)
     kkt_backend = "auto"
+    #: MKL threads of the PARDISO factorisations and solves (1: the step on one core, as issue 12 asks; set
+    #: it before the first step, e.g. to the cores of a machine that has them free)
+    pardiso_threads = 1
 
     def _kkt_backend(self):
         if self.kkt_backend == "auto":
@@ -186,7 +189,7 @@ class LinearSolveMixin:
 
         cache = getattr(self, "_pardiso_kkt_cache", None)
         if cache is None:
-            cache = self._pardiso_kkt_cache = SymmetricFactorCache(mtype=-2, threads=getattr(self, "pardiso_threads", 1))
+            cache = self._pardiso_kkt_cache = SymmetricFactorCache(mtype=-2, threads=self.pardiso_threads)
         try:
             return _CheckedPardiso(cache, K, min(self.kkt_rtol, 1e-10))
         except SimulationError as e:

@@ -129,7 +129,7 @@ class ConstraintMixin:
             from .pardiso import SymmetricFactorCache
 
             if getattr(self, "_pardiso_proj_cache", None) is None:
-                self._pardiso_proj_cache = SymmetricFactorCache(mtype=2, threads=getattr(self, "pardiso_threads", 1))
+                self._pardiso_proj_cache = SymmetricFactorCache(mtype=2, threads=self.pardiso_threads)
             lu, S = self._pardiso_proj_cache.factor(S)
         else:
             lu = spla.splu(S, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
