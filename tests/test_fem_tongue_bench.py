@@ -38,3 +38,25 @@ def test_tongue_step_with_maxilla_contact_agrees(wp, airway_data):
     fast = rows["tongue-step-contact-fast"]
     assert fast["max_contacts"] > 0  # the tongue touches the maxilla within the 4 mm margin from the start
     assert fast["agree"] and np.isfinite(fast["ms"])
+
+
+def test_contact_prefilter_finds_the_same_contacts(wp, airway_data, monkeypatch):
+    """Contact detection queries only the maxilla points near the tongue's bounding box: the contacts (vertex,
+    face, gap, normal) and rows N equal those of querying every point, on the tongue pressed up by GGP."""
+    import warpskin.coupling as coupling
+    from warpskin.benchmarks._fem_tongue import _solver
+    from warpskin.dynamics.tongue import build_tongue
+
+    m = build_tongue(airway_data, scalar="float64").model
+    sv = _solver(m, airway_data, True, "auto")
+    s, c = m.state(), m.control()
+    c.exciter_activation[list(m.exciter_names).index("GGP")] = 0.5
+    for _ in range(3):
+        sv.step(s, s, c, 0.005)
+    fast, N = sv.detect_contacts(s.node_q, s.body_q)
+    monkeypatch.setattr(coupling, "_AABB_GROW", np.inf)
+    full, N_full = sv.detect_contacts(s.node_q, s.body_q)
+    assert len(fast["gap"]) > 0
+    for k in ("vertex", "face", "gap", "normal"):
+        assert np.array_equal(fast[k], full[k]), k
+    assert (N != N_full).nnz == 0

@@ -158,6 +158,10 @@ class SkinSpring:
     optimal_length: float | None = None
 
 
+#: contact detection queries only the points of A within B's bounding box grown by this × margin (+ 0.1 mm)
+_AABB_GROW = 2.0
+
+
 class CoupledSolver(ImplicitEulerSolver):
     """Implicit Euler with skins (Gᵀ forces), skin markers and contacts (see module docstring).
 
@@ -364,9 +368,15 @@ class CoupledSolver(ImplicitEulerSolver):
             pa = self._coll_points(A, x, body_q)
             pb = self._coll_points(B, x, body_q)
             faces = B.faces
+            # only A's points within B's bounding box grown by twice the margin can be closer than the margin
+            # or inside B (closed): the others need no (unbounded) closest-point query
+            grow = _AABB_GROW * self.margin + 1e-4
+            near = np.flatnonzero(np.all((pa >= pb.min(axis=0) - grow) & (pa <= pb.max(axis=0) + grow), axis=1))
+            if len(near) == 0:
+                continue
             mesh = warp_mesh(pb, faces, "cpu", winding_number=True)
-            cap = len(pa)
-            pts = wp.array(pa.astype(np.float32), dtype=wp.vec3, device="cpu")
+            cap = len(near)
+            pts = wp.array(pa[near].astype(np.float32), dtype=wp.vec3, device="cpu")
             count = wp.zeros(1, dtype=wp.int32, device="cpu")
             vert = wp.zeros(cap, dtype=wp.int32, device="cpu")
             face = wp.zeros(cap, dtype=wp.int32, device="cpu")
@@ -377,7 +387,7 @@ class CoupledSolver(ImplicitEulerSolver):
             n = int(count.numpy()[0])
             if n == 0:
                 continue
-            v = vert.numpy()[:n].astype(np.int64)
+            v = near[vert.numpy()[:n].astype(np.int64)]
             order = np.argsort(v)
             v, f = v[order], face.numpy()[:n][order].astype(np.int64)
             beta = bary.numpy()[:n][order].astype(np.float64)
