@@ -127,6 +127,9 @@ class PardisoLDL:
         x = self._call(33, b, self._data)
         return np.ascontiguousarray(x)
 
+    def __reduce__(self):  # the MKL handle (pt) is process memory: a copy would free it twice
+        raise TypeError("a PARDISO factorisation cannot be copied or pickled; build the solver again in the copy")
+
     def __del__(self):
         try:
             if self.pt.any():
