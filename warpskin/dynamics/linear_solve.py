@@ -189,7 +189,8 @@ class LinearSolveMixin:
 
         cache = getattr(self, "_pardiso_kkt_cache", None)
         if cache is None:
-            cache = self._pardiso_kkt_cache = SymmetricFactorCache(mtype=-2, threads=self.pardiso_threads)
+            cache = self._pardiso_kkt_cache = SymmetricFactorCache(mtype=-2, threads=self.pardiso_threads,
+                                                                   constraints_from=self.nred)
         try:
             return _CheckedPardiso(cache, K, min(self.kkt_rtol, 1e-10))
         except SimulationError as e:

@@ -21,6 +21,8 @@ import numpy as np
 from ..errors import SimulationError
 
 _LIB = None
+#: why MKL PARDISO could not be loaded (None while it loads or has not been tried)
+LOAD_ERROR = None
 _ERRORS = {-1: "input inconsistent", -2: "not enough memory", -3: "reordering problem",
            -4: "zero pivot, numerical factorisation or iterative refinement problem", -5: "unclassified (internal) error",
            -6: "reordering failed", -7: "diagonal matrix is singular", -8: "32-bit integer overflow",
@@ -36,7 +38,9 @@ def _lib():
 
             lib = PyPardisoSolver().libmkl
             f = lib.pardiso
-        except Exception:  # pypardiso or MKL absent
+        except Exception as e:  # pypardiso or MKL absent (the reason kept in LOAD_ERROR)
+            global LOAD_ERROR
+            LOAD_ERROR = f"{type(e).__name__}: {e}"
             _LIB = False
             return None
         P = ctypes.POINTER
@@ -59,9 +63,11 @@ class PardisoLDL:
     ``PardisoLDL(U, mtype=-2)`` analyses the pattern of ``U`` (n × n, scipy CSR upper triangle incl. the
     diagonal) and factorises its values; ``factor(data)`` refactorises new values on the same pattern
     (``data`` aligned with ``U.indices``); ``solve(b)`` for b (n,) or (n, k). ``perturbed`` is the number
-    of perturbed pivots of the last factorisation (0: an exact LDLᵀ), ``inertia`` (positive, negative)."""
+    of perturbed pivots of the last factorisation (0: an exact LDLᵀ), ``inertia`` (positive, negative).
+    ``order`` (n,) a fill-reducing order to use instead of PARDISO's (``order[k]`` = the row eliminated k-th;
+    no matching then); ``order="return"`` only analyses, with PARDISO's METIS order in ``self.order``."""
 
-    def __init__(self, U, *, mtype: int = -2, threads: int = 1):
+    def __init__(self, U, *, mtype: int = -2, threads: int = 1, order=None):
         lib = _lib()
         if lib is None:
             raise SimulationError("MKL PARDISO is not available: pip install pypardiso (warpskin[fast])")
@@ -77,12 +83,25 @@ class PardisoLDL:
         ip[1] = 2  # METIS nested dissection
         ip[7] = 0  # no PARDISO iterative refinement (the caller checks the residual)
         ip[9] = 13 if mtype == -2 else 8  # pivot perturbation 1e-13 (none happen with matching)
-        ip[10] = 1 if mtype == -2 else 0  # scaling
-        ip[12] = 1 if mtype == -2 else 0  # symmetric weighted matching (2×2 pivots pressure–displacement)
+        matching = mtype == -2 and order is None
+        ip[10] = 1 if matching else 0  # scaling
+        ip[12] = 1 if matching else 0  # symmetric weighted matching (2×2 pivots pressure–displacement)
+        self.matching = matching
+        if isinstance(order, str):  # "return": PARDISO's own order, no matching
+            ip[4] = 2
+            self.perm = np.zeros(self.n, dtype=np.int32)
+        elif order is not None:
+            ip[4] = 1
+            self.perm = np.ascontiguousarray(order, dtype=np.int32)
+        else:
+            self.perm = None
         ip[17] = -1  # report nnz(L)
         ip[34] = 1  # zero-based indices
         self._data = None
         self.analyse(U.data)
+        if isinstance(order, str):
+            self.order = self.perm.copy()
+            return
         self.factor(U.data)
 
     def analyse(self, data):
@@ -101,7 +120,9 @@ class PardisoLDL:
         try:
             self._f(self.pt.ctypes.data_as(P(ctypes.c_int64)), i32(1), i32(1), i32(self.mtype), i32(phase), i32(self.n),
                     data.ctypes.data, self.indptr.ctypes.data_as(P(ctypes.c_int32)),
-                    self.indices.ctypes.data_as(P(ctypes.c_int32)), None, i32(1 if b.ndim == 1 else b.shape[1]),
+                    self.indices.ctypes.data_as(P(ctypes.c_int32)),
+                    None if self.perm is None else self.perm.ctypes.data_as(P(ctypes.c_int32)),
+                    i32(1 if b.ndim == 1 else b.shape[1]),
                     self.iparm.ctypes.data_as(P(ctypes.c_int32)), i32(0), b.ctypes.data, x.ctypes.data, ctypes.byref(err))
         finally:
             self._mkl.MKL_Set_Num_Threads_Local(prev)
@@ -141,12 +162,53 @@ class PardisoLDL:
 class SymmetricFactorCache:
     """Factorisations of symmetric matrices whose pattern repeats (one step's KKT system after another):
     ``cache.factor(K)`` for K (n × n, scipy sparse, symmetric) returns a :class:`PardisoLDL` factorised for
-    K, analysing the pattern only when it differs from the last one (``analyses`` counts them)."""
+    K, analysing the pattern only when it differs from the last one (``analyses`` counts them).
 
-    def __init__(self, *, mtype: int = -2, threads: int = 1):
+    ``constraints_from`` (KKT matrices, mtype −2): the index of the first constraint row. Then the pattern is
+    first tried with PARDISO's METIS order modified so that each constraint row is eliminated after
+    ``after`` of the unknowns it couples to (a minimum-degree order eliminates each pressure *before* its
+    element's dofs, a pivot of only −ε, which PARDISO perturbs), without matching: 148 vs 212 MFlop on the
+    tongue. A factorisation with perturbed pivots switches the cache to PARDISO's order with matching and
+    scaling for good (``mode``)."""
+
+    def __init__(self, *, mtype: int = -2, threads: int = 1, constraints_from: int | None = None, after: int = 6):
         self.mtype, self.threads = int(mtype), int(threads)
         self.analyses = 0
         self._pat = None
+        self.constraints_from, self.after = constraints_from, int(after)
+        self.mode = "constraints-after" if (constraints_from is not None and mtype == -2) else "pardiso"
+
+    def _constrained_order(self, K, U):
+        """PARDISO's METIS order of U with each constraint row moved right after the ``after``-th (in that
+        order) of the unknowns its column of K couples to."""
+        base = PardisoLDL(U, mtype=self.mtype, threads=self.threads, order="return").order.astype(np.int64)
+        pos = np.empty_like(base)
+        pos[base] = np.arange(len(base))
+        n0 = self.constraints_from
+        later = {}
+        for p in range(n0, K.shape[0]):
+            nb = K.indices[K.indptr[p]: K.indptr[p + 1]]
+            nb = nb[nb < n0]
+            if not len(nb):
+                continue
+            srt = nb[np.argsort(pos[nb])]
+            later.setdefault(int(srt[min(len(srt), self.after) - 1]), []).append(p)
+        moved = {p for ps in later.values() for p in ps}
+        out = []
+        for i in base:
+            if int(i) in moved:
+                continue
+            out.append(int(i))
+            out.extend(later.get(int(i), ()))
+        return np.array(out, dtype=np.int32)
+
+    def _new_ldl(self, K, U):
+        if self.mode == "constraints-after":
+            ldl = PardisoLDL(U, mtype=self.mtype, threads=self.threads, order=self._constrained_order(K, U))
+            if ldl.perturbed == 0:
+                return ldl
+            self.mode = "pardiso"
+        return PardisoLDL(U, mtype=self.mtype, threads=self.threads)
 
     def factor(self, K):
         """(PardisoLDL factorised for K, K as CSC with sorted indices)."""
@@ -164,16 +226,20 @@ class SymmetricFactorCache:
             mask = K.indices >= col
             counts = np.bincount(col[mask], minlength=K.shape[0])
             U = sp.csr_matrix((K.data[mask], K.indices[mask], np.concatenate([[0], np.cumsum(counts)])), shape=K.shape)
-            self._pat = pc = dict(indptr=K.indptr.copy(), indices=K.indices.copy(), mask=mask,
-                                  ldl=PardisoLDL(U, mtype=self.mtype, threads=self.threads))
+            self._pat = pc = dict(indptr=K.indptr.copy(), indices=K.indices.copy(), mask=mask, ldl=self._new_ldl(K, U))
             self.analyses += 1
         else:
             data = K.data[pc["mask"]]
             pc["ldl"].factor(data)
             if pc["ldl"].perturbed and self.mtype == -2:
-                # the matching and scaling (computed in the analysis, from the values then) no longer fit: redo
-                # the analysis for these values
-                pc["ldl"].analyse(data)
-                pc["ldl"].factor(data)
+                if not pc["ldl"].matching:  # the constrained order met a small pivot: PARDISO's matching from now on
+                    self.mode = "pardiso"
+                    U = sp.csr_matrix((data, pc["ldl"].indices, pc["ldl"].indptr), shape=K.shape)
+                    pc["ldl"] = PardisoLDL(U, mtype=self.mtype, threads=self.threads)
+                else:
+                    # the matching and scaling (computed in the analysis, from the values then) no longer fit:
+                    # redo the analysis for these values
+                    pc["ldl"].analyse(data)
+                    pc["ldl"].factor(data)
                 self.analyses += 1
         return pc["ldl"], K
