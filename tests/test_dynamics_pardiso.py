@@ -40,6 +40,30 @@ def test_ldl_of_a_kkt_matrix_matches_scipy():
 
 
 @needs_pardiso
+def test_constrained_order_factorises_exactly_and_switches_on_perturbed_pivots():
+    """The KKT order with each constraint after some of its unknowns gives an unperturbed LDLᵀ that solves
+    like SciPy; duplicated (redundant) constraint rows give −ε-sized pivots, and the cache switches to
+    PARDISO's matching order for good."""
+    rng = np.random.default_rng(3)
+    K = _kkt(rng)
+    b = rng.standard_normal(K.shape[0])
+    cache = pardiso.SymmetricFactorCache(mtype=-2, constraints_from=60)
+    ldl, _ = cache.factor(K)
+    assert cache.mode == "constraints-after" and not ldl.matching and ldl.perturbed == 0
+    ref = spla.spsolve(K, b)
+    x = ldl.solve(b)
+    x += ldl.solve(b - K @ x)  # one refinement step, as the step's residual check does
+    assert np.abs(x - ref).max() < 1e-8 * np.abs(ref).max()
+    A = K[:60, :60]
+    G = sp.random(5, 60, density=0.3, random_state=4) + sp.eye(5, 60)
+    G = sp.vstack([G, G[:1]])  # a repeated row: the KKT matrix is singular up to the −εI block
+    Kr = sp.bmat([[A, G.T], [G, -1e-14 * sp.eye(6)]], format="csc")
+    cache = pardiso.SymmetricFactorCache(mtype=-2, constraints_from=60)
+    ldl, _ = cache.factor(Kr)
+    assert cache.mode == "pardiso" and ldl.matching
+
+
+@needs_pardiso
 def test_kept_step_system_solves_its_own_step(wp):
     """The solver reuses one PARDISO handle; a StepSystem from step k, solved after step k + 1, still uses
     step k's matrix (it refactorises the handle), so it equals SuperLU's solve of that system."""
