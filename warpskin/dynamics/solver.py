@@ -20,6 +20,8 @@ no joints; :mod:`~warpskin.dynamics.minres`).
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import scipy.sparse as sp
 
@@ -47,7 +49,10 @@ class ImplicitEulerSolver(AssemblyMixin, AttachmentMixin, ForcesMixin, JointsMix
     residual and element); ``stabilization`` of hard-incompressibility drift, "projection" (ArtiSynth's
     GlobalMass) or "velocity" (−φ/(θh) in the velocity rows); ``kkt_reuse`` k > 1 reuses a KKT
     (constraint) factorisation for up to k steps as the preconditioner of GMRES on each step's own system
-    (solved to ``kkt_rtol`` = 1e-9, so the step is unchanged; refactorised when GMRES stalls).
+    (solved to ``kkt_rtol`` = 1e-9, so the step is unchanged; refactorised when GMRES stalls);
+    ``kkt_backend`` the KKT factorisation with hard incompressibility: "pardiso" (MKL PARDISO LDLᵀ, symbolic
+    analysis once, numeric factorisation per step; optional dependency pypardiso), "superlu" (SciPy, ordered and
+    factorised every step) or "auto" (PARDISO when installed).
 
     After a step, ``solver.step_system`` (:class:`~warpskin.dynamics.linear_solve.StepSystem`) holds
     that step's factorised system (for extra right-hand sides) and :meth:`exciter_force_columns` the
@@ -58,7 +63,17 @@ class ImplicitEulerSolver(AssemblyMixin, AttachmentMixin, ForcesMixin, JointsMix
                  newton_iterations: int = 1, gyro_iterations: int = 4, projection_iterations: int = 4,
                  cg_rtol: float = 1e-6, cg_max_iter: int = 5000, check_inversion: bool = True,
                  refactor_every: int = 1, assembly: str = "host", integrator: str = "backward-euler",
-                 newton_tol: float | None = None, stabilization: str = "projection", kkt_reuse: int = 1):
+                 newton_tol: float | None = None, stabilization: str = "projection", kkt_reuse: int = 1,
+                 kkt_backend: str = "auto"):
+        if kkt_backend not in ("auto", "pardiso", "superlu"):
+            raise InputError(f"kkt_backend must be 'auto', 'pardiso' or 'superlu', got {kkt_backend!r}")
+        if kkt_backend == "pardiso":
+            from .pardiso import available
+
+            if not available():
+                raise InputError("kkt_backend='pardiso' needs MKL PARDISO: pip install pypardiso (warpskin[fast]), "
+                                 "or use kkt_backend='superlu'")
+        self.kkt_backend = kkt_backend
         if int(kkt_reuse) < 1:
             raise InputError(f"kkt_reuse must be >= 1 (steps a KKT factorisation serves), got {kkt_reuse!r}")
         if integrator not in INTEGRATORS:
@@ -87,8 +102,14 @@ class ImplicitEulerSolver(AssemblyMixin, AttachmentMixin, ForcesMixin, JointsMix
                              "factorisations with the trapezoidal integrator")
         if has_incomp and refactor_every > 1:
             # a frozen matrix would also freeze the volume constraints: reuse the factorisation instead, as the
-            # preconditioner of an exact (GMRES) solve of each step's own KKT system
-            kkt_reuse, refactor_every = max(int(kkt_reuse), int(refactor_every)), 1
+            # preconditioner of an exact (GMRES) solve of each step's own KKT system; with PARDISO a fresh
+            # factorisation is cheaper than that GMRES (tongue swallow: 8-18 iterations at lag 1-4, stalling
+            # past 30 every ~2 steps; docs/dynamics.md), so the step then refactorises
+            from .pardiso import available
+
+            if not (kkt_backend == "pardiso" or (kkt_backend == "auto" and available())):
+                kkt_reuse = max(int(kkt_reuse), int(refactor_every))
+            refactor_every = 1
         if linear_solver not in ("direct", "cg", "minres"):
             raise InputError(f"linear_solver must be 'direct', 'cg' or 'minres', got {linear_solver!r}")
         if direct_method not in ("splu-sym", "superlu"):
@@ -140,6 +161,10 @@ class ImplicitEulerSolver(AssemblyMixin, AttachmentMixin, ForcesMixin, JointsMix
 
             self._device_step = DeviceFemStep(model, rtol=cg_rtol, max_iter=cg_max_iter)
         self.timings = {}
+        #: wall time (s) per phase of the assembled step, summed over steps: "forces" (FEM element kernel,
+        #: fibres, springs, muscles), "assembly" (A, Pᵀ A P, constraint rows), "factor" (KKT / system
+        #: factorisation), "solve" (back-substitutions), "projection" (incompressibility drift); reset freely
+        self.phase_times = dict.fromkeys(("forces", "assembly", "factor", "solve", "projection"), 0.0)
         self.last_cg_iterations = 0
         #: optional callable(**system) -> (ndof,) generalised force (N) or None, called once per linear
         #: solve of a step, after the system is factorised and before it is solved, with the step's
@@ -218,7 +243,9 @@ class ImplicitEulerSolver(AssemblyMixin, AttachmentMixin, ForcesMixin, JointsMix
         self._project_positions(bp, bq)
         self._place_attached(x, bp, bq, s_in.node_q)
         if self._incomp and self.stabilization == "projection":
+            t0 = time.perf_counter()
             self._project_incompressibility(x, bp, bq, s_in, kin, step)
+            self.phase_times["projection"] += time.perf_counter() - t0
         self._record_pressures(h)
         vn = u[: self.n3].reshape(-1, 3).copy()
         for nd, a in m.attachments.items():
@@ -267,6 +294,8 @@ class ImplicitEulerSolver(AssemblyMixin, AttachmentMixin, ForcesMixin, JointsMix
         m = self.model
         th = self.theta
         frozen = self._frozen is not None and step - self._frozen[3] < self.refactor_every
+        pt = self.phase_times
+        t0 = time.perf_counter()
         f, kvals = self._fem_forces(x, step, check, stiffness=not frozen)
         if frozen:  # modified Newton: reuse the last factorised matrix, forces only (backward Euler only)
             A, P, solve_, _ = self._frozen
@@ -287,22 +316,25 @@ class ImplicitEulerSolver(AssemblyMixin, AttachmentMixin, ForcesMixin, JointsMix
         fb[: self.n3] = f
         fb[: self.n3] += (np.repeat(m.node_mass, 3).reshape(-1, 3) * m.gravity).ravel() if m.node_count else 0.0
         line = self._line_forces(x, bp, bq, control, fb, h)
+        t1 = time.perf_counter()
+        pt["forces"] += t1 - t0
         self._force_config = (x.copy(), bp.copy(), bq.copy())
         a_h = th * h  # ∂x⁺/∂u⁺
-        # triplet values: vals (matrix), kau (θ² h² K, for the Newton right-hand side), dv (damping C)
-        vals = np.empty(len(self._trip_rows))
+        # triplet values: kau (θ² h² K, for the Newton right-hand side), dv (damping C) and mb (mass and body
+        # inertia, on the mass/body triplets only); the matrix is mb + kau + θh dv, summed per CSR entry by T
+        T, T_mb, mb_slices = self._triplet_sums()
         kau = np.zeros(len(self._trip_rows))
         dv = np.zeros(len(self._trip_rows))
+        mb = np.empty(T_mb.shape[1])
         Iw_n = {}
         Mu_n = np.zeros(self.ndof)
         for tag, a, b in self._groups:
             if tag == "mass":
-                vals[a:b] = (1.0 + th * h * self._alpha_trip) * self._mass_vals
+                mb[mb_slices[tag]] = self._mass_vals
                 dv[a:b] = self._alpha_trip * self._mass_vals
             elif tag[0] in ("fem", "fibre"):
                 kv = kvals[tag]
                 beta = self._beta_trip[tag[1] if tag[0] == "fem" else tag]
-                vals[a:b] = th * h * (a_h + beta) * kv
                 kau[a:b] = th * h * a_h * kv
                 dv[a:b] = beta * kv
             elif tag[0] == "body":
@@ -317,7 +349,7 @@ class ImplicitEulerSolver(AssemblyMixin, AttachmentMixin, ForcesMixin, JointsMix
                 Mb = np.zeros((6, 6))
                 Mb[:3, :3] = body.mass * np.eye(3)
                 Mb[3:, 3:] = Iw
-                vals[a:b] = (Mb + th * h * Db).ravel()
+                mb[mb_slices[tag]] = Mb.ravel()
                 dv[a:b] = Db.ravel()
                 d = self._body_dofs(bi)
                 Mu_n[d[:3]] = body.mass * u_n[d[:3]]
@@ -325,25 +357,26 @@ class ImplicitEulerSolver(AssemblyMixin, AttachmentMixin, ForcesMixin, JointsMix
                 fb[d[:3]] += body.mass * m.gravity
             else:
                 K, D = line[tag]
-                vals[a:b] = th * h * (a_h * K + D)
                 kau[a:b] = th * h * a_h * K
                 dv[a:b] = D
         if m.consistent_mass is not None:
             Mu_n[: self.n3] = (1.0 * m.consistent_mass) @ u_n[: self.n3]
         else:
             Mu_n[: self.n3] = np.repeat(m.node_mass, 3) * u_n[: self.n3]
-        data = np.bincount(self._trip_map, weights=vals, minlength=len(self._A_indices))
+        Kd = T @ kau  # θ² h² K per CSR entry
+        Dd = T @ dv  # C per CSR entry
+        data = Kd + th * h * Dd + T_mb @ mb
         A = sp.csr_matrix((data, self._A_indices, self._A_indptr), shape=(self.ndof, self.ndof))
         cache = self._step_cache
         if first:
             cache["f0"] = fb.copy()
-            cache["Cu0"] = (np.bincount(self._trip_rows, weights=dv * u_n[self._trip_cols], minlength=self.ndof)
+            cache["Cu0"] = (sp.csr_matrix((Dd, self._A_indices, self._A_indptr), shape=A.shape) @ u_n
                             if th < 1.0 else None)
         rhs = Mu_n + th * h * fb
         if th < 1.0:
             rhs += (1.0 - th) * h * (cache["f0"] - cache["Cu0"])
         if np.any(u_k):
-            rhs += np.bincount(self._trip_rows, weights=kau * u_k[self._trip_cols], minlength=self.ndof)
+            rhs += sp.csr_matrix((Kd, self._A_indices, self._A_indptr), shape=A.shape) @ u_k
         P = self._build_P(x, bp)
         ub = self._ubar(x, bp, kin)
         Ared = self._reduce(A, P)
@@ -362,10 +395,17 @@ class ImplicitEulerSolver(AssemblyMixin, AttachmentMixin, ForcesMixin, JointsMix
             return None, res
         dyn_bodies = [b for b in np.flatnonzero(self.dyn)]
         self._constraint_targets = targets
-        solve_ = self._make_solver(Ared, None if G is None else G @ P, G, ub)
+        Gred = None if G is None else G @ P
+        t2 = time.perf_counter()
+        pt["assembly"] += t2 - t1
+        solve_ = self._make_solver(Ared, Gred, G, ub)
+        t3 = time.perf_counter()
+        pt["factor"] += t3 - t2
         # the end-of-step forces enter the right-hand side with θ h (h for backward Euler)
         rhs = self._hooked_rhs(solve_, A, P, ub, rhs, x, bp, bq, h, th * h, control, step)
+        t4 = time.perf_counter()
         u_full = self._gyro_solves(solve_, rhs, A, P, ub, s_in, u_n, Iw_n, dyn_bodies, h)
+        pt["solve"] += time.perf_counter() - t4
         if self._has_limits:
             lim = self._violated_limits(bq, theta_rate=lambda row: row @ (th * u_full + (1 - th) * u_n), h=h)
             if lim:  # speculative unilateral limits: stop exactly at the limit this step
@@ -383,6 +423,22 @@ class ImplicitEulerSolver(AssemblyMixin, AttachmentMixin, ForcesMixin, JointsMix
         if self.refactor_every > 1:
             self._frozen = (A, P, solve_, step)
         return u_full, res
+
+    def _triplet_sums(self):
+        """(T (nnz(A), triplets) CSR with T @ w = the per-entry sums of triplet values w, T restricted to the
+        mass and body triplets, {tag: slice of those columns}), built once."""
+        if getattr(self, "_trip_T", None) is None:
+            n = len(self._trip_rows)
+            T = sp.csr_matrix((np.ones(n), (self._trip_map, np.arange(n))), shape=(len(self._A_indices), n))
+            cols, slices, k = [], {}, 0
+            for tag, a, b in self._groups:
+                if tag == "mass" or tag[0] == "body":
+                    cols.append(np.arange(a, b))
+                    slices[tag] = slice(k, k + b - a)
+                    k += b - a
+            idx = np.concatenate(cols) if cols else np.zeros(0, np.int64)
+            self._trip_T = (T, T.tocsc()[:, idx].tocsr(), slices)
+        return self._trip_T
 
     def _element_of(self, node):
         """", element e of set k" naming an element that contains ``node`` (for messages), or ""."""
