@@ -24,7 +24,22 @@ def vertex_face_contacts(
     """
     i = wp.tid()
     p = points[i]
-    q = wp.mesh_query_point_sign_winding_number(mesh, p, margin + 1.0e3)
+    # the closest face within the margin (a BVH search pruned to the margin: cheap) and, only if there
+    # is one, the point's side by the winding number
+    q = wp.mesh_query_point_sign_winding_number(mesh, p, margin)
+    if not q.result:
+        # farther than the margin from the surface: a contact only if inside. Three rays' crossing
+        # parities vote (cheap); a point they call inside is confirmed by the winding number over the
+        # whole mesh (the unbounded query, as for every point before this pruning)
+        votes = int(0)
+        if wp.mesh_query_ray_count_intersections(mesh, p, wp.vec3(0.5773503, 0.5773503, 0.5773503)) % 2 == 1:
+            votes += 1
+        if wp.mesh_query_ray_count_intersections(mesh, p, wp.vec3(-0.7071068, 0.3826834, -0.5946035)) % 2 == 1:
+            votes += 1
+        if wp.mesh_query_ray_count_intersections(mesh, p, wp.vec3(0.2672612, -0.8017837, 0.5345225)) % 2 == 1:
+            votes += 1
+        if votes >= 2:
+            q = wp.mesh_query_point_sign_winding_number(mesh, p, margin + 1.0e3)
     if q.result:
         c = wp.mesh_eval_position(mesh, q.face, q.u, q.v)
         d = wp.length(p - c)

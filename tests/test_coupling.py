@@ -466,3 +466,35 @@ def test_active_set_contact_solve_equals_the_full_lcp(wp, mu):
     rows_per = 3 if mu > 0 else 1
     assert max(cands) >= 12 and min(cands) > 0
     assert sum(sets) <= 0.85 * rows_per * sum(cands), (sets, cands)  # fewer response columns than candidates
+
+
+def test_contact_detection_finds_every_point_within_the_margin_or_inside(wp):
+    """vertex_face_contacts (a BVH search pruned to the margin, ray parities for the others) against the
+    independent closest-point and inside tests: random points around and deep inside an ellipsoid, its
+    mesh refitted after a deformation (the solver's cached meshes) and built fresh."""
+    import warp
+
+    from warpskin.geometry import closest_points, points_inside, warp_mesh
+    from warpskin.kernels.contact import vertex_face_contacts
+
+    m = icosphere(0.05, subdivisions=3)
+    P = m.points * np.array([1.3, 0.8, 1.1]) + [0.01, 0.0, 0.0]
+    Q = np.random.default_rng(0).uniform(-0.08, 0.08, (3000, 3))
+    margin = 0.004
+    d, _, _ = closest_points(P, m.faces, Q)
+    inside = points_inside(P, m.faces, Q)
+    want = np.flatnonzero(inside | (d < margin))
+    assert inside.sum() > 300 and (inside & (d > 2 * margin)).sum() > 100  # deep-inside points are tested
+    refit = warp_mesh(m.points, m.faces, "cpu", winding_number=True)
+    refit.points.assign(P.astype(np.float32))
+    refit.refit()
+    for mesh in (warp_mesh(P, m.faces, "cpu", winding_number=True), refit):
+        cap = len(Q)
+        arrs = [warp.zeros(1, dtype=warp.int32)] + [warp.zeros(cap, dtype=t) for t in (warp.int32, warp.int32, warp.vec3, warp.vec3, float)]
+        warp.launch(vertex_face_contacts, cap, inputs=[mesh.id, warp.array(Q.astype(np.float32), dtype=warp.vec3), margin, cap],
+                    outputs=arrs, device="cpu")
+        n = int(arrs[0].numpy()[0])
+        v = arrs[1].numpy()[:n]
+        o = np.argsort(v)
+        np.testing.assert_array_equal(v[o], want)
+        np.testing.assert_allclose(arrs[5].numpy()[:n][o], np.where(inside, -d, d)[want], atol=1e-6)

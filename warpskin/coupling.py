@@ -359,11 +359,24 @@ class CoupledSolver(ImplicitEulerSolver):
             extra = term if extra is None else extra + term
         return extra
 
+    def _receiving_mesh(self, ip, points, faces):
+        """The ``wp.Mesh`` of pair ``ip``'s receiving collidable at ``points`` (n, 3) m: built once, then
+        its vertices updated and its BVH refitted (same faces), which is exact and ~10× cheaper."""
+        from .geometry import warp_mesh
+
+        cache = self.__dict__.setdefault("_mesh_cache", {})
+        entry = cache.get(ip)
+        if entry is None or entry.points.shape[0] != len(points):
+            entry = cache[ip] = warp_mesh(points, faces, "cpu", winding_number=True)
+        else:
+            entry.points.assign(np.asarray(points, np.float32))
+            entry.refit()
+        return entry
+
     def detect_contacts(self, x, body_q):
         """Contacts at node positions ``x`` and body poses ``body_q``: dict of arrays and the rows N."""
         import warp as wp
 
-        from .geometry import warp_mesh
         from .kernels.contact import vertex_face_contacts
 
         out = {k: [] for k in _CONTACT_FIELDS}
@@ -378,7 +391,7 @@ class CoupledSolver(ImplicitEulerSolver):
             near = np.flatnonzero(np.all((pa >= pb.min(axis=0) - grow) & (pa <= pb.max(axis=0) + grow), axis=1))
             if len(near) == 0:
                 continue
-            mesh = warp_mesh(pb, faces, "cpu", winding_number=True)
+            mesh = self._receiving_mesh(ip, pb, faces)
             cap = len(near)
             pts = wp.array(pa[near].astype(np.float32), dtype=wp.vec3, device="cpu")
             count = wp.zeros(1, dtype=wp.int32, device="cpu")
