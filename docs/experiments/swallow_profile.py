@@ -4,7 +4,8 @@ liquid sub-steps, recording. Prints one JSON object.
     python docs/experiments/swallow_profile.py DEVICE DATA [DURATION] [KEY=VALUE ...]
 
 ``DEVICE``: ``cpu`` or ``cuda:0``; ``DATA``: the ArtiSynth airway folder; ``DURATION`` (s, default
-1.0); scene parameters as ``--set`` takes them (e.g. ``solver=dfsph``). The phases are timed with a
+1.0); scene parameters as ``--set`` takes them (e.g. ``solver=dfsph``). ``$SWALLOW_WALL`` (s): stop the
+loop after this much wall time and report the steps done (``"completed": false``). The phases are timed with a
 device synchronisation on each side, so their sum is the loop's wall time. A stand-alone tool for
 development, not part of the package or the tests.
 """
@@ -45,8 +46,15 @@ def main():
         wp.synchronize_device(device)
         return time.perf_counter()
 
+    import os
+
+    wall_limit = float(os.environ.get("SWALLOW_WALL", "inf"))
     loop0 = tick()
+    completed = True
     for k in range(n):
+        if tick() - loop0 > wall_limit:
+            completed = False
+            break
         a = tick()
         scene.step_tongue(dt)
         b = tick()
@@ -71,7 +79,8 @@ def main():
     loop = tick() - loop0
     ps = np.array(per_step)
     out = {
-        "device": str(wp.get_device(device)), "duration": duration, "steps": n, "setup_s": setup, "loop_s": loop,
+        "device": str(wp.get_device(device)), "duration": duration, "steps": n, "completed": completed,
+        "steps_done": len(per_step), "simulated_s": scene.time, "setup_s": setup, "loop_s": loop,
         "phases_s": phases, "substeps": scene.fluid.step_count,
         "per_step_median_s": dict(zip(phases, np.median(ps, axis=0).tolist())),
         "per_step_max_s": dict(zip(phases, ps.max(axis=0).tolist())),
