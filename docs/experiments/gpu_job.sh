@@ -11,6 +11,7 @@
 # Each MODE writes JSON (and its stderr) under $OUT:
 #   swallow | swallow_dfsph   docs/experiments/swallow_profile.py: the 1 s swallow at the paper's resolution,
 #                             per phase (tongue + contact, walls, liquid, record); SWALLOW_LIMIT (s), SWALLOW_T (s)
+#   skinning                  skinning at 1e6 and 1.68e7 vertices only, linear and dual-quaternion (SKIN_LIMIT s)
 #   bench                     skinning at 1e6, 4.2e6, 1.68e7 vertices; SPH neighbours, sub-step, both bolus solvers;
 #                             the SPH device check (cell grids vs cKDTree, tiled lists vs brute force, both solvers vs CPU)
 #   benchfull                 FEM elements and PCG steps, acoustics, the per-kernel SPH profile of both solvers
@@ -24,6 +25,9 @@ nvidia-smi --query-gpu=name,driver_version,memory.total,clocks.max.mem --format=
 D=.gpujob/data
 for mode in "$@"; do
 case "$mode" in
+skinning)   # the skinning tables alone (a short call)
+  timeout ${SKIN_LIMIT:-60} warpskin bench skinning --device cuda:0 --json --vertices 1000000 16777216 --numpy-max 1.1e6 --cases linear dual-quaternion > $OUT/skinning.json 2> $OUT/skinning.err
+  ;;
 bench)
   timeout 100 warpskin bench skinning --device cuda:0 --json --vertices 1000000 4194304 16777216 --numpy-max 1.1e6 --cases linear dual-quaternion point scatter > $OUT/skinning.json 2> $OUT/skinning.err
   timeout 100 warpskin bench sph --device cuda:0 --json --sizes 10000,100000 --cases neighbours,step,bolus,bolus_dfsph --bolus-time 0.05 > $OUT/sph.json 2> $OUT/sph.err
