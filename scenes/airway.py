@@ -97,6 +97,10 @@ class Airway(Scene):
         self.areas = []
         self.surface = ua.tongue_faces
         self._last_t = None
+        from warpskin.airway_port import VelarPort
+
+        self.port = VelarPort(skin_mesh.faces, len(skin_mesh.points))
+        self.frame_goals = []  # (t s, velar port area m², self-crossings whole, under the palate) per frame
 
     def setup(self, recorder):
         st = self.state
@@ -126,6 +130,14 @@ class Airway(Scene):
         self.areas.append(areas)
         recorder.set_value("airway", "areas_m2", np.asarray(areas, np.float64), time)
         recorder.set_value("tongue", "activation", float(self.control.exciter_activation[self.ex]), time)
+        from warpskin.airway import skin_crossings
+
+        port = self.port.area(pts).area
+        whole, under = skin_crossings(pts, self.skin.mesh.faces)
+        self.frame_goals.append((float(time), port, whole, under))
+        recorder.set_value("airway", "velar_port_area_m2", float(port), time)
+        recorder.set_value("airway", "self_crossings", whole, time)
+        recorder.set_value("airway", "self_crossings_under_palate", under, time)
 
     def summary(self):
         out = {}
@@ -136,6 +148,13 @@ class Airway(Scene):
             a0, a1 = np.asarray(self.areas[0]), np.asarray(self.areas[-1])
             out["areas first frame (mm², lips → hypopharynx)"] = [round(float(v), 1) for v in 1e6 * a0]
             out["areas last frame (mm²)"] = [round(float(v), 1) for v in 1e6 * a1]
+        if self.frame_goals:
+            g = np.array(self.frame_goals)
+            out["velar port area (mm²): t, area"] = [[round(float(t), 4), round(1e6 * float(a), 2)]
+                                                    for t, a in g[:: max(1, len(g) // 10), :2]]
+            out["velar port area min, max (mm²)"] = [round(1e6 * float(g[:, 1].min()), 2),
+                                                     round(1e6 * float(g[:, 1].max()), 2)]
+            out["skin self-crossings max over frames (whole, under the palate)"] = [int(g[:, 2].max()), int(g[:, 3].max())]
         if self.p["wav"] and self.audio:
             from warpskin.acoustics import write_wav
 

@@ -208,6 +208,12 @@ class Swallow(Scene):
         self.surface = ua.tongue_faces
         self.dx = dx
         self.port_gaps = []  # (t s, velopharyngeal gap m) at every recorded frame
+        from warpskin.airway_port import VelarPort
+
+        self.port = VelarPort(box.faces, len(box.points))
+        own = box.faces[(box.faces < len(lumen.main_vertices)).all(1)]  # the skin's own triangles, caps left out
+        self.skin_faces = own
+        self.frame_goals = []  # (t s, port area m², crossings whole, under the palate, particles outside) per frame
 
         st = self.state
         recorder.add_mesh("airway", st.skin_points["lumen"], box.faces, color=(0.9, 0.6, 0.6))
@@ -263,12 +269,33 @@ class Swallow(Scene):
         recorder.set_points("bolus", f.positions(), time, velocity=f.velocities(), pressure=f.pressures())
         if self.tracker is not None:
             self.tracker.record(recorder, time, "tongue")
+        self._record_goals(recorder, time)
         if self.upper.palate is not None:
             from warpskin.airway import velopharyngeal_gap
 
             gap = velopharyngeal_gap(self.upper, st.node_q)
             self.port_gaps.append((float(time), gap))
             recorder.set_value("softpalate", "velopharyngeal_gap_m", gap, time)
+
+    def _record_goals(self, recorder, time: float):
+        """Issue 14's goals at a frame: the velar port's area, the skin's self-crossings (whole, under
+        the palate) and the particles outside the lumen (winding number, or inside the epiglottis)."""
+        from warpskin.airway import skin_crossings
+        from warpskin.geometry import points_inside
+
+        pts = self.state.skin_points["lumen"]
+        area = self.port.area(pts).area
+        whole, under = skin_crossings(pts, self.skin_faces)
+        x = self.fluid.positions()
+        ins = points_inside(pts, self.lumen.container.faces, x)
+        if "epiglottis" in self.skins:
+            ins &= ~points_inside(self.state.skin_points["epiglottis"], self.lumen.epiglottis.faces, x)
+        out = int((~ins).sum())
+        self.frame_goals.append((float(time), area, whole, under, out))
+        recorder.set_value("airway", "velar_port_area_m2", float(area), time)
+        recorder.set_value("airway", "self_crossings", whole, time)
+        recorder.set_value("airway", "self_crossings_under_palate", under, time)
+        recorder.set_value("bolus", "outside_lumen", out, time)
 
     def bolus_volume(self) -> float:
         """Bolus volume (m³) as seeded: particles × dx³."""
@@ -312,6 +339,15 @@ class Swallow(Scene):
         lum = self.lumen
         own = lum.container.faces[(lum.container.faces < len(lum.main_vertices)).all(1)]  # caps left out
         out["skin self-crossings at the end"] = self_crossings(self.state.skin_points["lumen"], own)
+        if self.frame_goals:
+            g = np.array(self.frame_goals)
+            # the passage under the velum (warpskin.airway_port.VelarPort), per recorded frame
+            out["velar port area (mm²): t, area"] = [[round(float(t), 4), round(1e6 * float(a), 2)]
+                                                    for t, a in g[:: max(1, len(g) // 10), :2]]
+            out["velar port area min, max (mm²)"] = [round(1e6 * float(g[:, 1].min()), 2),
+                                                     round(1e6 * float(g[:, 1].max()), 2)]
+            out["skin self-crossings max over frames (whole, under the palate)"] = [int(g[:, 2].max()), int(g[:, 3].max())]
+            out["particles outside the lumen max over frames"] = int(g[:, 4].max())
         if self.port_gaps:
             g = np.array(self.port_gaps)
             # the soft palate's smallest distance to the posterior pharyngeal wall, per recorded frame

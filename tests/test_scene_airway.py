@@ -39,6 +39,15 @@ def test_airway_scene_with_the_soft_palate_records_every_master(wp, airway_data,
     assert prims["softpalate"]["samples"] >= 2
     # the palate starts down (b = 1): the velopharyngeal region of the area function differs from rest
     assert np.all(np.array(s["areas first frame (mm², lips → hypopharynx)"]) > 0)
+    # the passage under the lowered velum: ≈ 70 mm² (tests/test_airway_port.py checks it by winding numbers;
+    # ≈ 202 mm² with the velum up), recorded every frame, as are the skin's self-crossings
+    lo, hi = s["velar port area min, max (mm²)"]
+    assert 50 < lo <= hi < 120
+    whole, under = s["skin self-crossings max over frames (whole, under the palate)"]
+    assert 0 <= under <= whole < 100
+    custom = {(c["path"].split("/")[-1], c["name"]): c for c in describe_usd(tmp_path / "b.usdc")["custom"]}
+    assert custom[("airway", "warpskin:velar_port_area_m2")]["samples"] == prims["airway"]["samples"]
+    assert ("airway", "warpskin:self_crossings_under_palate") in custom
 
 
 def test_airway_scene_without_data_says_where_to_look(wp, tmp_path):

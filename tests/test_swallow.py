@@ -177,6 +177,13 @@ def test_swallow_runs_keeps_liquid_in_moving_skin_and_writes_usd(wp, airway_data
     assert set(s["max contacts per pair"]) <= {"maxilla → tongue", "tongue nodes → jaw", "softpalate nodes → tongue",
                                                "tongue nodes → softpalate"}
     assert prims["bolus"]["samples"] == 3 and prims["airway"]["samples"] == 3
+    # issue 14's goals per frame: the passage under the (lowered) velum, folds, particles outside the lumen
+    lo, hi = s["velar port area min, max (mm²)"]
+    assert 50 < lo <= hi < 120
+    whole, under = s["skin self-crossings max over frames (whole, under the palate)"]
+    assert 0 <= under <= whole < 100 and s["particles outside the lumen max over frames"] == 0
+    custom = {(c["path"].split("/")[-1], c["name"]) for c in info["custom"]}
+    assert {("airway", "warpskin:velar_port_area_m2"), ("bolus", "warpskin:outside_lumen")} <= custom
 
 
 def test_swallow_bad_input(wp, airway_data, tmp_path):

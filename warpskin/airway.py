@@ -336,6 +336,22 @@ def self_crossings(points, faces, *, device=None, per_edge: bool = False):
 
 
 
+#: the region "under the palate" of issue 14's crossing goal: edge midpoints at x 65–110 mm, z > 100 mm
+UNDER_PALATE_X = (0.065, 0.110)
+UNDER_PALATE_Z = 0.100
+
+
+def skin_crossings(points, faces, *, device=None) -> tuple[int, int]:
+    """(whole, under the palate): the :func:`self_crossings` of the mesh (points (V, 3) m, faces (M, 3))
+    and those of its edges whose midpoints lie under the hard palate (:data:`UNDER_PALATE_X`,
+    :data:`UNDER_PALATE_Z`)."""
+    n, E, c = self_crossings(points, faces, device=device, per_edge=True)
+    P = np.asarray(points, np.float64)
+    mid = 0.5 * (P[E[:, 0]] + P[E[:, 1]])
+    under = (mid[:, 0] > UNDER_PALATE_X[0]) & (mid[:, 0] < UNDER_PALATE_X[1]) & (mid[:, 2] > UNDER_PALATE_Z)
+    return int(n), int(c[under].sum())
+
+
 def velopharyngeal_gap(upper: UpperAirway, node_q) -> float:
     """Smallest distance (m) from the soft palate's surface nodes (at ``node_q``) to the posterior
     pharyngeal wall (the "palate" master, ``badinpharyx_morphed``): 0 when the velum closes the
