@@ -99,6 +99,8 @@ class Swallow(Scene):
         "incompressibility": Param("auto", choices=("auto", "off"),
                                    help="the tongue's hard volume constraints (ArtiSynth's AUTO) or off (penalty bulk term only)"),
         "contacts": Param("maxilla,jaw,softpalate", help="the tongue's contacts with contact=on: a comma list of maxilla, jaw, softpalate"),
+        "self_contact": Param(0.0, unit="m", range=(0.0, None),
+                              help="skin self-contact detection distance (warpskin.skin_contact; 0: off)"),
     }
     duration = 1.0   # the probe's length
     dt = 0.005       # solid step (s); the liquid sub-steps inside it
@@ -186,8 +188,17 @@ class Swallow(Scene):
         x0 = seed_bolus(lambda x: signed_distances(box, x, device=self.device), outside, box.points.min(0),
                         box.points.max(0), dx, 1e-6 * float(p["volume_ml"]), x_min=lumen.x_lip, x_max=float(p["x_back"]))
         pairs = ua.contact_pairs(self.contacts, spacing=float(p["contact_spacing"])) if self.contacts else []
-        self.solver = CoupledSolver(self.model, skins=skins, contact_pairs=pairs, margin=float(p["contact_margin"]),
-                                    refactor_every=self.refactor_every, prescribed=ua.prescribed)
+        self.self_contact = None
+        kw = dict(skins=skins, contact_pairs=pairs, margin=float(p["contact_margin"]), prescribed=ua.prescribed)
+        if p["self_contact"] > 0:  # the lumen's own triangles (caps left out) kept from folding through each other
+            from warpskin.skin_contact import SelfContactSolver, SkinSelfContact
+
+            lf = lumen.container.faces
+            self.self_contact = SkinSelfContact(ua.skins["lumen"], lf[(lf < len(lumen.main_vertices)).all(1)],
+                                                lumen_side=-1, margin=float(p["self_contact"]))
+            self.solver = SelfContactSolver(self.model, self_contacts=[self.self_contact], refactor_every=1, **kw)
+        else:
+            self.solver = CoupledSolver(self.model, refactor_every=self.refactor_every, **kw)
         self.tracker = make_tongue_tracker(self.solver, data, p) if p["excitations"] == "inverse" else None
         self.contact_stats = {"max contacts": 0, "min gap (mm)": math.inf}
         self.control = self.model.control()
@@ -354,6 +365,9 @@ class Swallow(Scene):
             out["velopharyngeal gap (mm): t, gap"] = [[round(float(t), 4), round(1e3 * float(d), 3)]
                                                       for t, d in g[:: max(1, len(g) // 10)]]
             out["velopharyngeal gap min (mm)"] = round(1e3 * float(g[:, 1].min()), 3)
+        if self.self_contact is not None:
+            st = self.solver.self_contact_stats
+            out["skin self-contacts max rows, min gap (mm)"] = [st["max rows"], round(float(st["min gap (mm)"]), 4)]
         if self.p["contact"]:
             cs = self.contact_stats
             out["max tongue contacts"] = cs["max contacts"]
