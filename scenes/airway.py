@@ -3,7 +3,8 @@ airway skin (skinned as AirwaySkinDemo to the tongue and soft-palate FEMs and th
 pharynx wall and face: :func:`warpskin.airway.build_upper_airway`); the skin's cross-sections drive
 the speech synthesizer. ``palate=off`` leaves the soft palate out (AirwayXsectionDemo's masters, the
 hard palate mesh instead of the pharynx wall); ``palate_curve=FILE`` blends it by an ArtiSynth probe;
-``smoothing`` (m) diffuses the skin weights over the skin.
+``smoothing`` (m) diffuses the skin weights over the skin. Every frame the summary and the USD get
+the velar port's area (:class:`warpskin.airway_port.VelarPort`) and the skin's self-crossings.
 
 Needs the ArtiSynth airway data folder (``--set data=PATH``, or ``$WARPSKIN_AIRWAY_DATA``, or
 ``../shared/data/artisynth-airway`` from the working folder); it is never bundled with warpskin.

@@ -26,6 +26,12 @@ pushed by the FEM tongue under ArtiSynth's recorded swallow excitations.
   capped perioral patch in front is excluded) and in front of ``x_back`` (default 120.8 mm,
   centreline point 5 where the tract turns down into the pharynx), one spacing from every wall,
   filled from the front; if less fits, all that fits (the summary says how much).
+* ``self_contact`` (m, default 0: off): the lumen's own triangles are kept from folding through each
+  other by skin self-contact (:class:`warpskin.skin_contact.SkinSelfContact`, rows N G u ≥ b on the
+  masters in the same implicit step) within this distance.
+* Every recorded frame: the velar port's area (:class:`warpskin.airway_port.VelarPort`), the skin's
+  self-crossings (whole, under the palate) and the particles outside the lumen (winding number), in
+  the summary (maxima over frames) and the USD.
 * ``two_way``: the liquid's wall forces act back on the skin's masters (through Gᵀ,
   :class:`warpskin.coupling.SkinFluid`), lagging one solid step.
 * ``contact`` (default on): the articulators' contacts ``contacts`` (default ``maxilla,jaw,softpalate``:
