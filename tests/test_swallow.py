@@ -299,3 +299,27 @@ def test_swallow_two_way_puts_liquid_forces_on_the_skin(wp, airway_data):
     touched = np.linalg.norm(f, axis=1) > 0
     assert touched.any() and sc.lumen.container.points[touched, 0].min() > sc.lumen.x_lip - 3 * DX
     assert sc.summary()["leaks"] == 0
+
+
+def test_swallow_with_skin_self_contact_wires_its_rows_into_the_tongue_step(wp, airway_data):
+    """Two solid steps with ``self_contact``: the solver is a SelfContactSolver on the lumen's own
+    triangles, its rows enter the step (the lumen's walls near each other under the velum and in the
+    pharynx at t = 0) and the summary reports them; the lumen stays free of folds under the palate.
+    (The 1 s effect is measured in docs/airway.md: docs/experiments/swallow_goals.py.)"""
+    from warpskin.recorder import Recorder
+    from warpskin.scenes.swallow import SCENE
+    from warpskin.skin_contact import SelfContactSolver
+
+    sc = SCENE(data=str(airway_data), dx=DX, epiglottis="drop", self_contact=2e-3, smoothing=4e-3,
+               contacts="maxilla,jaw")
+    sc.setup(Recorder())
+    assert isinstance(sc.solver, SelfContactSolver)
+    assert len(sc.self_contact.faces) == int((sc.lumen.container.faces < len(sc.lumen.main_vertices)).all(1).sum())
+    for k in (1, 2):
+        sc.step(sc.dt)
+        sc.time = k * sc.dt
+    sc.record(Recorder(), sc.time)
+    s = sc.summary()
+    rows, gap = s["skin self-contacts max rows, min gap (mm)"]
+    assert rows > 0 and gap > -1.0
+    assert s["skin self-crossings max over frames (whole, under the palate)"][1] == 0
