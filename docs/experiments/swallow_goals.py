@@ -134,6 +134,11 @@ def analyse(args):
     print("bolus centroid (x, z) mm every 0.05 s:")
     for row in steps[:: 10]:
         print(f"  t {row[0]:.3f}  ({1e3 * row[2]:.1f}, {1e3 * row[4]:.1f})")
+    print("particles past x = 120.8 mm, and below z = 95 mm (in the pharynx), every 0.1 s:")
+    for k in range(0, len(t), 2):
+        x = d["x"][k]
+        print(f"  t {t[k]:.2f}  past {(x[:, 0] > 0.1208).sum()} / {len(x)}, in the pharynx {(x[:, 2] < 0.095).sum()}, "
+              f"lowest z {1e3 * x[:, 2].min():.1f} mm")
     port = VelarPort(faces, d["lumen"].shape[1])
     sig = [float(x) for x in args.smoothing]
     ups = {s: _load_upper(args.data, s) for s in sig}
