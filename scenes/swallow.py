@@ -248,7 +248,8 @@ class Swallow(Scene):
         else:
             self.control.exciter_activation[:] = self.schedule.at(self.time + dt)
             self.solver.step(self.state, self.state, self.control, dt)
-        gaps = self.solver.last_contacts["gap"]
+        lc = self.solver.last_contacts
+        gaps = lc["gap"][lc["pair"] < len(self.solver.contact_pairs)]  # the articulators' (self-contacts apart)
         if len(gaps):
             cs = self.contact_stats
             cs["max contacts"] = max(cs["max contacts"], len(gaps))
