@@ -100,6 +100,18 @@ def test_self_crossings_of_two_piercing_triangles():
     assert self_crossings(P + np.array([[0, 0, 0]] * 3 + [[0, 0, 0.02]] * 3), F) == 0
 
 
+def test_skin_crossings_counts_those_under_the_palate_by_edge_midpoint():
+    from warpskin.airway import skin_crossings
+
+    P = np.array([[0, 0, 0], [2, 0, 0], [0, 2, 0], [0.5, 0.5, -1], [0.5, 0.5, 1], [0.5, 3, 0]], float) * 1e-3
+    F = np.array([[0, 1, 2], [3, 4, 5]])
+    # the piercing edge 3-4 has its midpoint at (0.5, 0.5, 0) mm + the offset; edge 1-2's at (1, 1, 0) mm
+    assert skin_crossings(P + [0.080, 0, 0.110], F) == (2, 2)
+    assert skin_crossings(P + [0.0604, 0, 0.110], F) == (2, 0)  # both midpoints at x < 65 mm
+    assert skin_crossings(P + [0.0643, 0, 0.110], F) == (2, 1)  # only 1-2's (x = 65.3 mm; 3-4's 64.8 mm)
+    assert skin_crossings(P + [0.080, 0, 0.0995], F) == (2, 0)  # below z = 100 mm
+
+
 # ----- the real data ------------------------------------------------------------------------------
 
 @pytest.fixture(scope="module")
