@@ -26,6 +26,12 @@ pushed by the FEM tongue under ArtiSynth's recorded swallow excitations.
   capped perioral patch in front is excluded) and in front of ``x_back`` (default 120.8 mm,
   centreline point 5 where the tract turns down into the pharynx), one spacing from every wall,
   filled from the front; if less fits, all that fits (the summary says how much).
+* ``self_contact`` (m, default 0: off): the lumen's own triangles are kept from folding through each
+  other by skin self-contact (:class:`warpskin.skin_contact.SkinSelfContact`, rows N G u ≥ b on the
+  masters in the same implicit step) within this distance.
+* Every recorded frame: the velar port's area (:class:`warpskin.airway_port.VelarPort`), the skin's
+  self-crossings (whole, under the palate) and the particles outside the lumen (winding number), in
+  the summary (maxima over frames) and the USD.
 * ``two_way``: the liquid's wall forces act back on the skin's masters (through Gᵀ,
   :class:`warpskin.coupling.SkinFluid`), lagging one solid step.
 * ``contact`` (default on): the articulators' contacts ``contacts`` (default ``maxilla,jaw,softpalate``:
@@ -99,6 +105,8 @@ class Swallow(Scene):
         "incompressibility": Param("auto", choices=("auto", "off"),
                                    help="the tongue's hard volume constraints (ArtiSynth's AUTO) or off (penalty bulk term only)"),
         "contacts": Param("maxilla,jaw,softpalate", help="the tongue's contacts with contact=on: a comma list of maxilla, jaw, softpalate"),
+        "self_contact": Param(0.0, unit="m", range=(0.0, None),
+                              help="skin self-contact detection distance (warpskin.skin_contact; 0: off)"),
     }
     duration = 1.0   # the probe's length
     dt = 0.005       # solid step (s); the liquid sub-steps inside it
@@ -186,8 +194,17 @@ class Swallow(Scene):
         x0 = seed_bolus(lambda x: signed_distances(box, x, device=self.device), outside, box.points.min(0),
                         box.points.max(0), dx, 1e-6 * float(p["volume_ml"]), x_min=lumen.x_lip, x_max=float(p["x_back"]))
         pairs = ua.contact_pairs(self.contacts, spacing=float(p["contact_spacing"])) if self.contacts else []
-        self.solver = CoupledSolver(self.model, skins=skins, contact_pairs=pairs, margin=float(p["contact_margin"]),
-                                    refactor_every=self.refactor_every, prescribed=ua.prescribed)
+        self.self_contact = None
+        kw = dict(skins=skins, contact_pairs=pairs, margin=float(p["contact_margin"]), prescribed=ua.prescribed)
+        if p["self_contact"] > 0:  # the lumen's own triangles (caps left out) kept from folding through each other
+            from warpskin.skin_contact import SelfContactSolver, SkinSelfContact
+
+            lf = lumen.container.faces
+            self.self_contact = SkinSelfContact(ua.skins["lumen"], lf[(lf < len(lumen.main_vertices)).all(1)],
+                                                lumen_side=-1, margin=float(p["self_contact"]))
+            self.solver = SelfContactSolver(self.model, self_contacts=[self.self_contact], refactor_every=1, **kw)
+        else:
+            self.solver = CoupledSolver(self.model, refactor_every=self.refactor_every, **kw)
         self.tracker = make_tongue_tracker(self.solver, data, p) if p["excitations"] == "inverse" else None
         self.contact_stats = {"max contacts": 0, "min gap (mm)": math.inf}
         self.control = self.model.control()
@@ -208,6 +225,12 @@ class Swallow(Scene):
         self.surface = ua.tongue_faces
         self.dx = dx
         self.port_gaps = []  # (t s, velopharyngeal gap m) at every recorded frame
+        from warpskin.airway_port import VelarPort
+
+        self.port = VelarPort(box.faces, len(box.points))
+        own = box.faces[(box.faces < len(lumen.main_vertices)).all(1)]  # the skin's own triangles, caps left out
+        self.skin_faces = own
+        self.frame_goals = []  # (t s, port area m², crossings whole, under the palate, particles outside) per frame
 
         st = self.state
         recorder.add_mesh("airway", st.skin_points["lumen"], box.faces, color=(0.9, 0.6, 0.6))
@@ -225,7 +248,8 @@ class Swallow(Scene):
         else:
             self.control.exciter_activation[:] = self.schedule.at(self.time + dt)
             self.solver.step(self.state, self.state, self.control, dt)
-        gaps = self.solver.last_contacts["gap"]
+        lc = self.solver.last_contacts
+        gaps = lc["gap"][lc["pair"] < len(self.solver.contact_pairs)]  # the articulators' (self-contacts apart)
         if len(gaps):
             cs = self.contact_stats
             cs["max contacts"] = max(cs["max contacts"], len(gaps))
@@ -263,12 +287,33 @@ class Swallow(Scene):
         recorder.set_points("bolus", f.positions(), time, velocity=f.velocities(), pressure=f.pressures())
         if self.tracker is not None:
             self.tracker.record(recorder, time, "tongue")
+        self._record_goals(recorder, time)
         if self.upper.palate is not None:
             from warpskin.airway import velopharyngeal_gap
 
             gap = velopharyngeal_gap(self.upper, st.node_q)
             self.port_gaps.append((float(time), gap))
             recorder.set_value("softpalate", "velopharyngeal_gap_m", gap, time)
+
+    def _record_goals(self, recorder, time: float):
+        """Issue 14's goals at a frame: the velar port's area, the skin's self-crossings (whole, under
+        the palate) and the particles outside the lumen (winding number, or inside the epiglottis)."""
+        from warpskin.airway import skin_crossings
+        from warpskin.geometry import points_inside
+
+        pts = self.state.skin_points["lumen"]
+        area = self.port.area(pts).area
+        whole, under = skin_crossings(pts, self.skin_faces)
+        x = self.fluid.positions()
+        ins = points_inside(pts, self.lumen.container.faces, x)
+        if "epiglottis" in self.skins:
+            ins &= ~points_inside(self.state.skin_points["epiglottis"], self.lumen.epiglottis.faces, x)
+        out = int((~ins).sum())
+        self.frame_goals.append((float(time), area, whole, under, out))
+        recorder.set_value("airway", "velar_port_area_m2", float(area), time)
+        recorder.set_value("airway", "self_crossings", whole, time)
+        recorder.set_value("airway", "self_crossings_under_palate", under, time)
+        recorder.set_value("bolus", "outside_lumen", out, time)
 
     def bolus_volume(self) -> float:
         """Bolus volume (m³) as seeded: particles × dx³."""
@@ -312,12 +357,24 @@ class Swallow(Scene):
         lum = self.lumen
         own = lum.container.faces[(lum.container.faces < len(lum.main_vertices)).all(1)]  # caps left out
         out["skin self-crossings at the end"] = self_crossings(self.state.skin_points["lumen"], own)
+        if self.frame_goals:
+            g = np.array(self.frame_goals)
+            # the passage under the velum (warpskin.airway_port.VelarPort), per recorded frame
+            out["velar port area (mm²): t, area"] = [[round(float(t), 4), round(1e6 * float(a), 2)]
+                                                    for t, a in g[:: max(1, len(g) // 10), :2]]
+            out["velar port area min, max (mm²)"] = [round(1e6 * float(g[:, 1].min()), 2),
+                                                     round(1e6 * float(g[:, 1].max()), 2)]
+            out["skin self-crossings max over frames (whole, under the palate)"] = [int(g[:, 2].max()), int(g[:, 3].max())]
+            out["particles outside the lumen max over frames"] = int(g[:, 4].max())
         if self.port_gaps:
             g = np.array(self.port_gaps)
             # the soft palate's smallest distance to the posterior pharyngeal wall, per recorded frame
             out["velopharyngeal gap (mm): t, gap"] = [[round(float(t), 4), round(1e3 * float(d), 3)]
                                                       for t, d in g[:: max(1, len(g) // 10)]]
             out["velopharyngeal gap min (mm)"] = round(1e3 * float(g[:, 1].min()), 3)
+        if self.self_contact is not None:
+            st = self.solver.self_contact_stats
+            out["skin self-contacts max rows, min gap (mm)"] = [st["max rows"], round(float(st["min gap (mm)"]), 4)]
         if self.p["contact"]:
             cs = self.contact_stats
             out["max tongue contacts"] = cs["max contacts"]
