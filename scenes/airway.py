@@ -67,6 +67,7 @@ class Airway(Scene):
         from warpskin.acoustics.synth import q_for_f0
         from warpskin.airway import PALATE_MODES, build_upper_airway
         from warpskin.coupling import CoupledSolver
+        from warpskin.dynamics.tongue import TONGUE_INTEGRATOR
         from warpskin.io.artisynth import airway_centreline
 
         if not 0.0 <= self.p["activation"] <= 1.0:
@@ -87,7 +88,10 @@ class Airway(Scene):
         self.ex = self.model.exciter(self.p["exciter"])
         self.skin = ua.skins["airway"]
         skin_mesh = ua.skin_mesh
-        self.solver = CoupledSolver(self.model, skins=[self.skin], prescribed=ua.prescribed, refactor_every=10)
+        # ArtiSynth's Trapezoidal step for the (incompressible) tongue; refactor_every then reuses the KKT
+        # factorisation exactly (or refactorises with PARDISO, cheaper), see ImplicitEulerSolver
+        self.solver = CoupledSolver(self.model, skins=[self.skin], prescribed=ua.prescribed, refactor_every=10,
+                                    integrator=TONGUE_INTEGRATOR)
         self.state = ua.state()
         self.control = self.model.control()
         self.rigid = ua.frames

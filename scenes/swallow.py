@@ -165,6 +165,7 @@ class Swallow(Scene):
     def setup(self, recorder):
         from warpskin.airway import build_upper_airway
         from warpskin.coupling import CoupledSolver, SkinFluid
+        from warpskin.dynamics.tongue import TONGUE_INTEGRATOR
         from warpskin.io.swallow_probe import PROBE_FILE, read_swallow_excitations
         from warpskin.io.trimesh import TriMesh
         from warpskin.lumen import seed_bolus
@@ -195,7 +196,11 @@ class Swallow(Scene):
                         box.points.max(0), dx, 1e-6 * float(p["volume_ml"]), x_min=lumen.x_lip, x_max=float(p["x_back"]))
         pairs = ua.contact_pairs(self.contacts, spacing=float(p["contact_spacing"])) if self.contacts else []
         self.self_contact = None
-        kw = dict(skins=skins, contact_pairs=pairs, margin=float(p["contact_margin"]), prescribed=ua.prescribed)
+        # ArtiSynth steps the tongue with its Trapezoidal integrator (BadinJawHyoid); the penalty-only
+        # tongue (incompressibility=off, the former model) keeps backward Euler and its frozen matrix
+        integrator = TONGUE_INTEGRATOR if p["incompressibility"] != "off" else "backward-euler"
+        kw = dict(skins=skins, contact_pairs=pairs, margin=float(p["contact_margin"]), prescribed=ua.prescribed,
+                  integrator=integrator)
         if p["self_contact"] > 0:  # the lumen's own triangles (caps left out) kept from folding through each other
             from warpskin.skin_contact import SelfContactSolver, SkinSelfContact
 
@@ -347,6 +352,7 @@ class Swallow(Scene):
             "palate": self.p["palate"],
             "weight smoothing (mm)": 1e3 * self.upper.smoothing,
             "tongue refactor_every": self.refactor_every,
+            "tongue integrator": self.solver.integrator,
         }
         if self.tracker is not None:
             out.update(tracking_summary(self.tracker, self.p["excitations_out"]))

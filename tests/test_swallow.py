@@ -280,6 +280,7 @@ def test_palate_contact_keeps_the_tongue_below_the_maxilla(wp, airway_data):
     on = scenes[True]
     s = on.summary()
     assert on.solver.refactor_every == 1 and s["contact"] and s["tongue refactor_every"] == 1
+    assert s["tongue integrator"] == "backward-euler"  # the penalty-only tongue of this test (trapezoidal with hard incompressibility)
     assert s["max tongue contacts"] > 0 and len(on.solver.last_contacts["gap"]) > 0  # active now
     assert s["smallest contact gap (mm)"] > -0.3
     assert scenes[False].solver.refactor_every == 10 and not scenes[False].solver.contact_pairs

@@ -97,7 +97,7 @@ class ImplicitEulerSolver(AssemblyMixin, AttachmentMixin, ForcesMixin, JointsMix
         if (has_incomp or self.theta != 1.0) and assembly != "host":
             raise InputError("assembly='device' supports only backward Euler without hard incompressibility; "
                              "use assembly='host'")
-        if self.theta != 1.0 and refactor_every != 1:
+        if self.theta != 1.0 and refactor_every != 1 and not has_incomp:  # (incompressible: mapped below)
             raise InputError("refactor_every > 1 (frozen matrix) supports only backward Euler; use kkt_reuse to reuse "
                              "factorisations with the trapezoidal integrator")
         if has_incomp and refactor_every > 1:
