@@ -4,10 +4,11 @@ computed every step (:class:`warpskin.dynamics.tracking.TrackingController`) so 
 nearest to these nodes at rest), with the tongue–maxilla contact of the swallow.
 
 Controller settings default to ArtiSynth's StaticJawHyoidTongue (L2 regularisation 0.01 on the
-normalised H, maximum excitation jump 0.1 per step) and ArtiSynth's chase control: chase time
-0.01 s, position error to the target at the step's end (``chase_time=0``: a chase time of one step
-and the error to the target at the step's start, so that the points aim exactly at their targets at
-the step's end). ``targets=FILE`` reads a user's ArtiSynth-format probe (3 values per node, in
+normalised H, maximum excitation jump 0.1 per step) and ArtiSynth's chase time 0.01 s, with the
+target velocity ``chase=feedforward``: the target's own velocity plus the error now / chase time
+(``chase=artisynth``: ArtiSynth's (target at the step's end − point) / chase time, which lags a
+moving target; ``chase_time=0``: a chase time of one step, the points aim exactly at their targets
+at the step's end). ``targets=FILE`` reads a user's ArtiSynth-format probe (3 values per node, in
 ``target_unit``); ``nodes`` lists the tracked nodes in file order. ``excitations_out=FILE`` writes
 the computed excitations as an ArtiSynth probe (``.csv``: CSV). Measured errors: docs/tracking.md.
 
@@ -38,6 +39,9 @@ TRACKING_PARAMS = {
     "max_jump": Param(0.1, range=(0.0, 1.0), help="largest excitation change per step (0: none)"),
     "chase_time": Param(0.01, unit="s", range=(0.0, None),
                         help="chase control time constant (ArtiSynth's default); 0: the points aim at their targets at the step's end"),
+    "chase": Param("feedforward", choices=("feedforward", "artisynth"),
+                   help="target velocity: the target's velocity + error now / chase_time, or ArtiSynth's "
+                        "(target at the step's end - point) / chase_time"),
     "excitations_out": Param("", help="write the computed excitations here (ArtiSynth probe; .csv: CSV)"),
 }
 
@@ -56,6 +60,8 @@ def parse_nodes(text: str, n_nodes: int) -> list[int]:
 
 
 def check_tracking_params(p):
+    if p["chase"] not in ("feedforward", "artisynth"):
+        raise InputError(f"tracking: chase must be feedforward or artisynth (got {p['chase']!r})")
     if p["target_unit"] not in ("mm", "m"):
         raise InputError(f"tracking: target_unit must be mm or m (got {p['target_unit']!r})")
     for key in ("w_a", "w_d", "max_jump", "chase_time"):
@@ -78,7 +84,7 @@ def make_tongue_tracker(solver, data, p):
     targets = [NodeTarget(n, t, name=f"node {n}") for n, t in zip(nodes, trajs)]
     return TrackingController(solver, targets, w_a=p["w_a"], w_d=p["w_d"], max_jump=p["max_jump"] or None,
                               chase_time=p["chase_time"] or None,
-                              position_error_at="t1" if p["chase_time"] else "t0")
+                              position_error_at="t1" if p["chase"] == "artisynth" else "t0")
 
 
 def tracking_summary(ctl, out_path: str = "") -> dict:

@@ -220,6 +220,119 @@ def test_probe_round_trip_and_bad_input(wp, tmp_path):
             make()
 
 
+def _block_two_muscles():
+    """The free 2 kg block between two constant-force muscles (F_max = 10 N each) pulling along +x and
+    −x: any velocity change up to ±F_max h / M per step is reachable."""
+    b = ModelBuilder(gravity=(0, 0, 0))
+    body = b.add_body(mass=M, inertia=np.eye(3) * 0.1, position=(0, 0, 0))
+    for side in (1.0, -1.0):
+        b.add_muscle(b.point("world", local=(10.0 * side, 0, 0)), b.point("body", body, (0, 0, 0)), max_force=FMAX,
+                     law="constant")
+    b.add_exciter("right", muscles=[0])
+    b.add_exciter("left", muscles=[1])
+    model = b.finalize("cpu", scalar="float64")
+    return model, ImplicitEulerSolver(model), body
+
+
+@pytest.mark.parametrize("form", ["t0", "t1"])
+def test_chase_velocity_on_a_moving_target(wp, form):
+    # target x = e0 + V t; the block starts at rest at x = 0. Feed-forward and feedback ("t0"):
+    # v* = V + (x_target(t0) − x)/T, so after each step the error is (1 − h/T) times the one before, for a
+    # target at any constant velocity. ArtiSynth's form ("t1"): v* = (x_target(t1) − x)/T, the error
+    # obeys e' = (1 − h/T)(e + V h) and settles at the lag V (T − h). (The earlier scene default added
+    # the feed-forward to the "t1" error: the block then led the target by V h.)
+    V, e0, T = 0.01, 2e-4, 2 * H
+    model, solver, body = _block_two_muscles()
+    ts = np.linspace(0.0, 1.0, 11)
+    traj = Trajectory(ts, np.stack([e0 + V * ts, 0 * ts, 0 * ts], axis=1))
+    ctl = TrackingController(solver, [BodyPointTarget(body, (0, 0, 0), traj)], w_a=1e-14, chase_time=T,
+                             position_error_at=form)
+    a, st = _run(ctl, model, 12)
+    err = np.asarray(ctl.errors)[:, 0]
+    k = 1.0 - H / T
+    if form == "t0":
+        # the first step starts from rest at the error e0, the block needs v* = V + e0/T
+        np.testing.assert_allclose(err, e0 * k ** np.arange(1, 13), rtol=1e-7, atol=1e-13)
+    else:
+        e, want = e0, []
+        for _ in range(12):
+            e = k * (e + V * H)
+            want.append(e)
+        np.testing.assert_allclose(err, want, rtol=1e-7, atol=1e-13)
+        assert err[-1] == pytest.approx(V * (T - H), rel=1e-3)
+    assert np.all(a <= 1.0) and np.all(a >= 0.0) and np.all(np.asarray(ctl.misses) < 1e-12)  # all reachable
+
+
+def test_trapezoidal_step_lands_on_the_target(wp):
+    # with the θ-method (θ = ½) the points move by h (v(t0) + v(t1))/2: the controller aims the end-of-step
+    # velocity so that the position lands on the target (T_chase = h): error 0 after every step
+    c = 0.5
+    b = ModelBuilder(gravity=(0, 0, 0))
+    body = b.add_body(mass=M, inertia=np.eye(3) * 0.1, position=(0, 0, 0))
+    for side in (1.0, -1.0):
+        b.add_muscle(b.point("world", local=(10.0 * side, 0, 0)), b.point("body", body, (0, 0, 0)), max_force=FMAX,
+                     law="constant")
+    b.add_exciter("right", muscles=[0])
+    b.add_exciter("left", muscles=[1])
+    model = b.finalize("cpu", scalar="float64")
+    solver = ImplicitEulerSolver(model, integrator="trapezoidal")
+    ctl = TrackingController(solver, [BodyPointTarget(body, (0, 0, 0), _accel_target(c))], w_a=1e-14)
+    _, st = _run(ctl, model, 6)
+    np.testing.assert_allclose(np.asarray(ctl.errors)[:, 0], 0.0, atol=1e-12)
+    assert st.body_q[0, 0] == pytest.approx(0.5 * c * st.time**2, rel=1e-9)
+
+
+def _beam_over_floor():
+    """A hex beam (30 × 10 × 10 mm, fixed at x = 0) whose tip hangs 0.3 mm above a fixed floor (points
+    on z = −0.3 mm under the tip, 1 mm apart), a muscle pulling the tip down and one pulling it up."""
+    from warpskin.coupling import fem_collidable, world_collidable
+    from warpskin.io.trimesh import TriMesh
+
+    X, el = box_hex_mesh((3, 1, 1), (0.03, 0.01, 0.01))
+    b = ModelBuilder(gravity=(0, 0, 0))
+    fem = b.add_fem(X, el, MooneyRivlinMaterial(C10=2000.0, kappa=2e4), density=1000.0, rayleigh=(5.0, 0.01))
+    b.fix_nodes(fem.nodes(np.flatnonzero(X[:, 0] < 1e-9)))
+    tip = int(np.flatnonzero((X[:, 0] > 0.03 - 1e-9) & (X[:, 2] < 1e-9) & (X[:, 1] < 1e-9))[0])
+    b.add_muscle(b.point("world", local=(0.03, 0.0, -0.1)), b.point("node", tip), max_force=0.01, law="constant")
+    b.add_muscle(b.point("world", local=(0.03, 0.0, 0.1)), b.point("node", tip), max_force=0.01, law="constant")
+    b.add_exciter("down", muscles=[0])
+    b.add_exciter("up", muscles=[1])
+    model = b.finalize("cpu", scalar="float64")
+    floor = TriMesh(np.array([[0.021, -0.004, -3e-4], [0.034, -0.004, -3e-4], [0.034, 0.014, -3e-4],
+                              [0.021, 0.014, -3e-4]]), np.array([[0, 1, 2], [0, 2, 3]]))
+    pair = (world_collidable(floor, "floor", spacing=1e-3), fem_collidable(model, model.fems[0], name="beam"))
+    return X, model, tip, pair
+
+
+def test_contact_active_set_is_the_one_the_step_lands_on(wp):
+    # the tip is asked 1 mm down into a floor 0.3 mm below it, then 2 mm up. With contacts the step is
+    # piecewise affine in a; the excitations must be optimal on the piece (active set) the step lands on:
+    # re-solving the bounded problem on that piece, anchored at the actual velocities, gives them back.
+    # Held at the active set of a_prev (1 iteration, ArtiSynth's prefactored set) they are not.
+    from warpskin.coupling import CoupledSolver
+
+    X, model, tip, pair = _beam_over_floor()
+    ts = np.array([0.0, 0.02, 0.04, 0.06])
+    traj = Trajectory(ts, X[tip] + np.array([[0, 0, 0], [0, 0, -1e-3], [0, 0, -1e-3], [0, 0, 2e-3]]))
+    off = {}
+    for its in (1, 4):
+        solver = CoupledSolver(model, contact_pairs=[pair], margin=2e-3)
+        ctl = TrackingController(solver, [NodeTarget(tip, traj)], w_a=1e-6, active_set_iterations=its)
+        st, con = model.state(), model.control()
+        off[its] = []
+        for _ in range(8):
+            a_prev = ctl.excitations.copy()
+            a = ctl.step(st, st, con, H)
+            L = ctl.last
+            np.testing.assert_allclose(L["v"], st.node_qd[tip], atol=1e-12)  # the reported velocities are the step's
+            again = ctl._solve_qp(L["H"], L["v_star"] - (L["v"] - L["H"] @ a), a_prev)
+            if ctl.last_active_set_iterations < its or its == 1:  # converged (or held)
+                off[its].append(np.abs(again - a).max())
+        assert st.node_q[tip, 2] > 1.5e-3  # it followed the target up at the end
+    assert len(off[4]) >= 6 and max(off[4]) < 1e-6  # to the contact solve's tolerance
+    assert max(off[1]) > 0.1  # the held set gave excitations that are not optimal for the step taken
+
+
 def test_tongue_tracks_the_recorded_targets_ci_size(wp, airway_data):
     """Three steps of the ArtiSynth tongue tracking nodes 919, 873, 859 (probes/invTargetPos)."""
     from warpskin.coupling import CoupledSolver

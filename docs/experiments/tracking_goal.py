@@ -6,7 +6,8 @@ exciter peak and correlation) and the controller's cost per step beside the forw
 
 ``DATA``: the ArtiSynth airway folder; ``DURATION`` (s, default 1.0); scene parameters as ``--set``
 takes them (e.g. ``contact=off``, ``chase_time=0.01``). Writes OUT.json (and, every 20 steps, the
-partial result, so a run cut short still leaves its numbers). A stand-alone tool for development,
+partial result, so a run cut short still leaves its numbers) with OUT_excitations.csv (the computed
+excitations per step) and OUT_errors.csv (the error per target per step, m). A stand-alone tool for development,
 not part of the package or the tests.
 """
 import json
@@ -80,6 +81,9 @@ def main():
         if (k + 1) % 20 == 0 or k + 1 == n:
             with open(out, "w") as f:
                 json.dump(result(sc, time.perf_counter() - t0, k + 1, data), f, indent=1)
+            sc.tracker.write_csv(out.rsplit(".", 1)[0] + "_excitations.csv")
+            np.savetxt(out.rsplit(".", 1)[0] + "_errors.csv", np.column_stack([sc.tracker.times, sc.tracker.errors]),
+                       delimiter=",", header="time," + ",".join(t.name for t in sc.tracker.targets), comments="")
             print(f"t = {sc.time:.3f} s, {time.perf_counter() - t0:.0f} s wall", flush=True)
     print(json.dumps(result(sc, time.perf_counter() - t0, n, data), indent=1))
 

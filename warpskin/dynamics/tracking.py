@@ -13,9 +13,13 @@ minimise (a bounded least-squares problem)
   factorisation — where F_j = ∂f/∂a_j (ndof,) N is the generalised force of exciter j at the step's
   configuration (point muscles: ∂T/∂a (J_aᵀ − J_bᵀ) n for each muscle it drives; FEM fibre bundles:
   the bundle's nodal forces at activation 1 minus 0) and J (3T × ndof) the targets' velocity
-  Jacobians. With contacts (:class:`~warpskin.coupling.CoupledSolver`) the response is that of the
-  step's contact problem with its active set held (contacts with a positive impulse stay closed:
-  δλ_S = −D_SS⁺ N_S δu), as ArtiSynth's prefactored KKT solve does.
+  Jacobians. With frictionless contacts (:class:`~warpskin.coupling.CoupledSolver`) the step is
+  piecewise affine in a: on an active set S (contacts with a positive impulse held closed,
+  δλ_S = −D_SS⁻¹ N_S δu) H_S = J P (U + Y_S δλ_S). The controller starts from the active set of the
+  step at a_prev, re-solves the step's contact problem at the new a and moves to the piece of the
+  active set found there until the set no longer changes (``active_set_iterations``), so the
+  excitations are optimal on the piece the step actually lands on (ArtiSynth holds the set of the
+  previous step's prefactored KKT system).
 * **The matrix's dependence on a.** At fixed positions the muscle forces are affine in activation,
   but the system matrix also depends on it: the tension's geometric stiffness (T/l)(I − n nᵀ) and the
   tongue's activation stiffener (C10, C20, κ × (1 + 9 a_e)). Like ArtiSynth — whose
@@ -28,10 +32,16 @@ minimise (a bounded least-squares problem)
 * **v̄** (m/s) = v* − v0 with v0 = J u(a = 0) the targets' velocities with all controlled
   excitations at zero (extrapolated along H from the solve at a_prev) and the chase velocity
   v* = ṗ_target + (p_target(t0) − p(t0)) / T_chase, ṗ_target = (p_target(t1) − p_target(t0)) / h
-  (feed-forward). With T_chase = h (the default) the linearised step brings each point exactly onto
-  p_target(t1); ArtiSynth's default chase time is 0.01 s, and ArtiSynth's error term uses
-  p_target(t1) (``position_error_at="t1"``; RootModel applies the input probes at the step's end
-  time before the controllers).
+  (feed-forward of the target's velocity, feedback on the error now): after the linearised step the
+  error is (1 − h/T_chase) times the error before it, for a target moving at any constant velocity,
+  and with T_chase = h (the default) each point lands exactly on p_target(t1).
+  ``position_error_at="t1"`` is ArtiSynth's MotionTargetTerm under a position probe instead:
+  v* = (p_target(t1) − p(t0)) / T_chase (RootModel applies the input probes at the step's end time
+  before the controllers, and a TargetPoint's velocity, which the position probe does not set, is 0);
+  for T_chase > h it lags a target moving at speed V by V (T_chase − h). (Adding ṗ_target to that
+  form counts the target's motion over the step twice: the point then leads the target by V h.)
+  With the θ-method (trapezoidal θ = ½) the points move by h (θ v(t1) + (1 − θ) v(t0)), and the
+  end-of-step velocity aimed at is (v* − (1 − θ) J u(t0)) / θ.
 * **W_t**: per-target weights w_i ≥ 0 (dimensionless; rows of a target × w_i). With ``normalize``
   (ArtiSynth's ``normalizeCostTerms``/``normalizeH``, on in StaticJawHyoidTongue) H and v̄ are first
   divided by ‖H‖_F and r_j by Σ_k r_k (as ArtiSynth's L2RegularizationTerm and DampingTerm divide
@@ -80,17 +90,19 @@ class TrackingController:
         w_d: damping weight on a − a_prev (≥ 0, same units as w_a).
         max_jump: largest change of an excitation per step (> 0) or None.
         chase_time: T_chase (s, > 0) or None for the step length h.
-        position_error_at: "t0" (the target at the step's start, so that with T_chase = h the point
-            lands on its target at t1) or "t1" (ArtiSynth: its input probes set the targets at the
-            step's end time before the controller runs).
+        position_error_at: "t0": v* = ṗ_target + (p_target(t0) − p(t0)) / T_chase (feed-forward and
+            feedback; with T_chase = h the point lands on its target at t1) or "t1": ArtiSynth's
+            v* = (p_target(t1) − p(t0)) / T_chase (no feed-forward; lags moving targets for T_chase > h).
         normalize: divide H and v̄ by ‖H‖_F (ArtiSynth's normalizeH).
         bounds: (lower, upper) excitation bounds, default (0, 1).
         initial: excitations (m,) before the first step (default zeros).
+        active_set_iterations: with contacts, the most active sets tried per step (≥ 1; 1: the
+            previous step's set, held).
     """
 
     def __init__(self, solver, targets, *, exciters=None, w_a: float = 0.01, exciter_weights=None, w_d: float = 0.0,
                  max_jump=None, chase_time=None, position_error_at: str = "t0", normalize: bool = True,
-                 bounds=(0.0, 1.0), initial=None):
+                 bounds=(0.0, 1.0), initial=None, active_set_iterations: int = 4):
         model = solver.model
         self.solver, self.model = solver, model
         if getattr(solver, "newton_iterations", 1) != 1:
@@ -146,6 +158,9 @@ class TrackingController:
             raise InputError(f"tracking: bounds must be finite with lower < upper, got {bounds}")
         self.bounds = (lo, hi)
         self.normalize = bool(normalize)
+        if int(active_set_iterations) != active_set_iterations or active_set_iterations < 1:
+            raise InputError(f"tracking: active_set_iterations must be an integer >= 1, got {active_set_iterations}")
+        self.active_set_iterations = int(active_set_iterations)
         a0 = np.zeros(m) if initial is None else np.asarray(initial, dtype=np.float64).reshape(-1)
         if a0.shape != (m,) or not np.isfinite(a0).all() or (a0 < lo).any() or (a0 > hi).any():
             raise InputError(f"tracking: initial excitations must be {m} numbers within {self.bounds}")
@@ -186,7 +201,9 @@ class TrackingController:
             forced = np.asarray(excitations, dtype=np.float64).reshape(-1)
             if forced.shape != (len(self.ex),) or not np.isfinite(forced).all():
                 raise InputError(f"tracking: excitations must be {len(self.ex)} finite numbers")
-        self._ctx = dict(t0=float(state_in.time), h=h, forced=forced)
+        u_n = np.concatenate([np.asarray(state_in.node_qd, np.float64).ravel(),
+                              np.asarray(state_in.body_qd, np.float64).ravel()])
+        self._ctx = dict(t0=float(state_in.time), h=h, forced=forced, u_n=u_n)
         solver = self.solver
         if solver.step_hook is not None:
             raise InputError("tracking: the solver already has a step_hook")
@@ -231,8 +248,15 @@ class TrackingController:
         p_t0 = np.concatenate([tg.trajectory.at(t0) for tg in self.targets])
         p_t1 = np.concatenate([tg.trajectory.at(t0 + h) for tg in self.targets])
         T = h if self.chase_time is None else self.chase_time
-        p_err = p_t1 if self.position_error_at == "t1" else p_t0
-        v_star = (p_t1 - p_t0) / h + (p_err - p_now) / T
+        if self.position_error_at == "t1":  # ArtiSynth: (p_target(t1) − p(t0)) / T, no feed-forward
+            v_star = (p_t1 - p_now) / T
+        else:  # feed-forward of the target's velocity plus feedback on the error now
+            v_star = (p_t1 - p_t0) / h + (p_t0 - p_now) / T
+        # the θ-method moves the points by h (θ v(t1) + (1 − θ) v(t0)): the end-of-step velocity that
+        # moves them by h v* (backward Euler, θ = 1: v* itself)
+        th = float(getattr(solver, "theta", 1.0))
+        if th != 1.0:
+            v_star = (v_star - (1.0 - th) * (J @ ctx["u_n"])) / th
         # exciter force columns and the exact force change for a new excitation vector
         B_mus, raw_mus, F_fib, raw_fib = self._force_parts(solver, x, bp, bq, control)
         a_prev = self.excitations
@@ -243,6 +267,18 @@ class TrackingController:
         if F_fib is not None:
             slope_b = ((raw_fib >= 0.0) & (raw_fib <= 1.0)).astype(np.float64)
             F += F_fib @ (slope_b[:, None] * self._Gb)
+
+        def extra(a):
+            """The exact change of the muscle forces (ndof,) N from a_prev to a (net activations clamped to [0, 1])."""
+            out = np.zeros(ndof)
+            if B_mus is not None:
+                new_raw = raw_mus + self._Gm @ (a - a_prev)
+                out += B_mus @ (np.clip(new_raw, 0.0, 1.0) - np.clip(raw_mus, 0.0, 1.0))
+            if F_fib is not None:
+                new_raw = raw_fib + self._Gb @ (a - a_prev)
+                out += F_fib @ (np.clip(new_raw, 0.0, 1.0) - np.clip(raw_fib, 0.0, 1.0))
+            return out
+
         # responses through the step's own factorisation
         contact = getattr(solve, "contact", None)
         base = contact["base"] if contact is not None else solve
@@ -250,6 +286,8 @@ class TrackingController:
         Fred = P.T @ (force_scale * F)
         rr = P.T @ (rhs - A @ ub)
         lu = getattr(base, "__self__", None)
+        forced = ctx.get("forced")
+        self.last_active_set_iterations = 0
         if contact is None and isinstance(lu, SuperLU) and J.shape[0] < F.shape[1]:
             # adjoint: Zᵀ = J P A⁻¹ from 3T transposed solves, fewer than the m exciter columns
             JP = (J @ P).toarray()
@@ -263,43 +301,101 @@ class TrackingController:
                     else np.zeros((0, F.shape[1])))
             warm = getattr(solver, "_lam_warm", None)
             u_pred_red = solve(rr)  # the step at a_prev (contacts solved)
+            v_pred = J @ (P @ u_pred_red + ub)
+            H = np.asarray(J @ (P @ Ured))
+            self.last_method = "columns"
             if contact is not None:
                 solver._lam_warm = warm  # the step's own contact solve starts where it would without us
-                lam = np.asarray(solver.last_contacts["impulse"], dtype=np.float64)
-                S = np.flatnonzero(lam > 0.0)
-                if len(S):  # contacts with a positive impulse stay closed: N_S δu = 0
-                    Y, D, Nred = contact["Y"], contact["D"], contact["Nred"]
-                    dw = Nred[S] @ Ured
-                    dlam = -np.linalg.lstsq(D[np.ix_(S, S)], dw, rcond=1e-12)[0]
-                    Ured = Ured + Y[:, S] @ dlam
-            H = np.asarray(J @ (P @ Ured))
-            v_pred = J @ (P @ u_pred_red + ub)
-            self.last_method = "columns"
-        if not (np.all(np.isfinite(H)) and np.all(np.isfinite(v_pred))):
-            why = ""
-            if contact is not None and np.diag(contact["D"]).size and np.diag(contact["D"]).min() < 0:
-                dD = np.diag(contact["D"])
-                why = (f": the step's system is not positive definite (contact row {int(np.argmin(dD))} has "
-                       f"N A⁻¹ Nᵀ = {dD.min():.3g} < 0; an element near inversion?)")
-            raise SimulationError(f"tracking: step {step}: the step's response is not finite{why}")
-        v0 = v_pred - H @ a_prev
-        vbar = v_star - v0
-        a = self._solve_qp(H, vbar, a_prev) if ctx.get("forced") is None else ctx["forced"]
-        resid = (vbar - H @ a).reshape(-1, 3)
-        self.last = dict(H=H, vbar=vbar, v_star=v_star, v0=v0, miss=h * np.linalg.norm(resid, axis=1),
+                rr_of = lambda a: rr + P.T @ (force_scale * extra(a))  # noqa: E731
+                H, v_pred, a = self._contact_active_set(solver, solve, contact, J, P, ub, rr_of, Ured, H,
+                                                        v_pred, v_star, a_prev, forced, warm, step)
+        if contact is None:
+            self._check_finite(H, v_pred, None, step)
+            a = self._solve_qp(H, v_star - (v_pred - H @ a_prev), a_prev) if forced is None else forced
+        v_new = v_pred + H @ (a - a_prev)  # contacts: the affine piece of the final active set, anchored there
+        vbar = v_star - (v_pred - H @ a_prev)
+        resid = (v_star - v_new).reshape(-1, 3)
+        self.last = dict(H=H, vbar=vbar, v_star=v_star, v0=v_pred - H @ a_prev, v=v_new,
+                         miss=th * h * np.linalg.norm(resid, axis=1),
                          at_upper=[self.exciter_names[j] for j in np.flatnonzero(a >= self._hi(a_prev) - 1e-12)],
                          F=F)
         ctx["a"] = a
-        # the exact change of the muscle forces from a_prev to a (net activations clamped to [0, 1])
-        extra = np.zeros(ndof)
-        if B_mus is not None:
-            new_raw = raw_mus + self._Gm @ (a - a_prev)
-            extra += B_mus @ (np.clip(new_raw, 0.0, 1.0) - np.clip(raw_mus, 0.0, 1.0))
-        if F_fib is not None:
-            new_raw = raw_fib + self._Gb @ (a - a_prev)
-            extra += F_fib @ (np.clip(new_raw, 0.0, 1.0) - np.clip(raw_fib, 0.0, 1.0))
         ctx["time"] = _time.perf_counter() - t_start
-        return extra
+        return extra(a)
+
+    def _check_finite(self, H, v_pred, contact, step):
+        if np.all(np.isfinite(H)) and np.all(np.isfinite(v_pred)):
+            return
+        why = ""
+        if contact is not None and np.diag(contact["D"]).size and np.diag(contact["D"]).min() < 0:
+            dD = np.diag(contact["D"])
+            why = (f": the step's system is not positive definite (contact row {int(np.argmin(dD))} has "
+                   f"N A⁻¹ Nᵀ = {dD.min():.3g} < 0; an element near inversion?)")
+        raise SimulationError(f"tracking: step {step}: the step's response is not finite{why}")
+
+    def _contact_active_set(self, solver, solve, contact, J, P, ub, rr_of, Ured, H_free, v_prev, v_star, a_prev,
+                            forced, warm, step):
+        """Excitations for a step with frictionless contacts, whose velocities are piecewise affine in a:
+        on each active set S (contacts with a positive impulse, held closed: N_S δu = 0, δλ_S =
+        −D_SS⁻¹ N_S δu with D = N A⁻¹ Nᵀ) the response is H_S = J P (U + Y_S δλ_S). Starting from the
+        active set of the step at a_prev, the bounded problem is solved on the piece, the step's contact
+        problem is solved again at the new a (one back-substitution and projected Gauss–Seidel) and, if its
+        active set differs, the piece of that set (anchored at that a) is taken, up to
+        ``active_set_iterations`` times. Of the candidates the one with the lowest cost evaluated with its
+        true (contact-solved) velocities is kept. Returns (H of the piece at a, v_pred such that
+        v_pred + H (a − a_prev) are the true velocities at a, a)."""
+        Y, D, Nred = contact["Y"], contact["D"], contact["Nred"]
+        JPY = np.asarray(J @ (P @ Y)) if Y.size else np.zeros((J.shape[0], 0))
+        NU = Nred @ Ured
+
+        def piece(S):
+            if not len(S):
+                return H_free
+            dlam = -np.linalg.lstsq(D[np.ix_(S, S)], NU[S], rcond=1e-12)[0]
+            return H_free + JPY[:, S] @ dlam
+
+        def active():
+            return np.flatnonzero(np.asarray(solver.last_contacts["impulse"], dtype=np.float64) > 0.0)
+
+        S = active()  # the step at a_prev (solved just before)
+        anchor_a, anchor_v = a_prev, v_prev
+        scale = None
+        best = None
+        for it in range(1 if forced is not None else self.active_set_iterations):
+            H = piece(S)
+            self._check_finite(H, anchor_v, contact, step)
+            if scale is None:
+                fn = float(np.linalg.norm(H))
+                scale = 1.0 / fn if (self.normalize and fn > 0) else 1.0
+            a = forced if forced is not None else self._solve_qp(H, v_star - (anchor_v - H @ anchor_a), a_prev)
+            solver._lam_warm = warm
+            u = solve(rr_of(a))
+            v = J @ (P @ u + ub)
+            S_new = active()
+            cost = self._cost(scale, v_star - v, a, a_prev)
+            if best is None or cost < best[0]:
+                best = (cost, a, v, S_new)
+            self.last_active_set_iterations = it + 1
+            if np.array_equal(S_new, S):
+                break
+            S, anchor_a, anchor_v = S_new, a, v
+        solver._lam_warm = warm  # the step's own contact solve starts where it would without us
+        _, a, v, S = best
+        H = piece(S)
+        return H, v - H @ (a - a_prev), a
+
+    def _cost(self, s, resid, a, a_prev):
+        """The objective ½‖W s (v* − v)‖² + ½ w_a Σ r_j a_j² + ½ w_d Σ r_j (a_j − a_prev,j)²."""
+        r = self.exciter_weights
+        if self.normalize and r.sum() > 0:
+            r = r / r.sum()
+        w = np.repeat([t.weight for t in self.targets], 3)
+        c = 0.5 * float(np.sum((w * s * resid) ** 2))
+        if self.w_a > 0 and np.isfinite(self.w_a):
+            c += 0.5 * self.w_a * float(np.sum(r * a**2))
+        if self.w_d > 0 and np.isfinite(self.w_d):
+            c += 0.5 * self.w_d * float(np.sum(r * (a - a_prev) ** 2))
+        return c
 
     def _hi(self, a_prev):
         hi = np.full(len(a_prev), self.bounds[1])
