@@ -402,3 +402,10 @@ def test_docs_example_runs(wp, airway_data, tmp_path, monkeypatch):
     scope = {}
     exec(compile(code, "docs/tracking.md", "exec"), scope)
     assert len(scope["tracker"].history) == 2 and (tmp_path / "excitations.txt").is_file()
+
+
+def test_tongue_track_chase_form_is_checked(wp, airway_data):
+    from warpskin.runner import run_scene
+
+    with pytest.raises(InputError, match="chase"):
+        run_scene("tongue-track", duration=0.005, params={"data": str(airway_data), "chase": "pd"})
