@@ -511,10 +511,10 @@ class CoupledSolver(ImplicitEulerSolver):
             u0 = base(rr)
             c = self._contacts
             ids = c["pair"] * (1 << 32) + c["vertex"]  # a contact's identity across steps: (pair, vertex of A)
+            # seeded by the previous step's closed contacts (the same seed for every solve of this step)
             seed = np.flatnonzero(np.isin(ids, getattr(self, "_closed_ids", ())))
             u, lam = lcp.solve(u0, warm=getattr(self, "_lam_warm", None), seed=seed)
             self._lam_warm = lam
-            self._closed_ids = ids[lam[:k] > 0.0]
             self.last_contact_rows = len(lcp.set)
             force = (lam[:k] / h)[:, None] * c["normal"]
             if self.friction > 0:
@@ -541,6 +541,9 @@ class CoupledSolver(ImplicitEulerSolver):
             super().step(state_in, state_out, control, dt)
         finally:
             self._u_prescribed = None
+        c = self.last_contacts
+        if len(c.get("impulse", ())):
+            self._closed_ids = (c["pair"] * (1 << 32) + c["vertex"])[c["impulse"] > 0.0]
         for nodes, x1, v in targets:
             state_out.node_q[nodes] = x1
             state_out.node_qd[nodes] = v
