@@ -51,7 +51,7 @@ class Airway(Scene):
         "ramp_time": Param(0.25, unit="s", range=(1e-6, None), help="time over which the excitation ramps up from 0"),
         "wav": Param("", help="write the synthesised voice to this .wav file (empty: none)"),
         "f0": Param(110.0, unit="Hz", range=(20.0, 1000.0), help="fundamental frequency of the two-mass glottis"),
-        "gravity": Param(True, help="gravity on the tongue (-z, 9.81 m/s^2)"),
+        "gravity": Param(True, help="gravity on the tongue (-z, 9.8 m/s^2, ArtiSynth's)"),
         "palate": Param("kinematic", choices=("kinematic", "off"),
                         help="the soft palate as a kinematic skin master (AirwaySkinDemo), or left out"),
         "palate_curve": Param("", help="ArtiSynth probe file of the soft palate's blend b(t) (default: 1, 0, 1 at 0, 0.5, 1 s)"),
@@ -67,7 +67,7 @@ class Airway(Scene):
         from warpskin.acoustics.synth import q_for_f0
         from warpskin.airway import PALATE_MODES, build_upper_airway
         from warpskin.coupling import CoupledSolver
-        from warpskin.dynamics.tongue import TONGUE_INTEGRATOR
+        from warpskin.dynamics.tongue import TONGUE_GRAVITY, TONGUE_INTEGRATOR
         from warpskin.io.artisynth import airway_centreline
 
         if not 0.0 <= self.p["activation"] <= 1.0:
@@ -81,7 +81,7 @@ class Airway(Scene):
 
             check_writable(self.p["wav"])  # fail before the run, not after it
         data = find_airway_data(self.p["data"])
-        g = (0.0, 0.0, -9.81) if self.p["gravity"] else (0.0, 0.0, 0.0)
+        g = TONGUE_GRAVITY if self.p["gravity"] else (0.0, 0.0, 0.0)
         self.upper = ua = build_upper_airway(data, palate=self.p["palate"], palate_curve=self.p["palate_curve"] or None,
                                              smoothing=float(self.p["smoothing"]), gravity=g)
         self.model, self.tongue = ua.model, ua.tongue.tongue

@@ -48,7 +48,7 @@ pushed by the FEM tongue under ArtiSynth's recorded swallow excitations.
   with contact the tongue solver refactorises every step (``refactor_every`` = 1; an explicit value
   > 1 is refused).
 
-+x is posterior (a swallow moves the bolus to larger x), +z superior, gravity (0, 0, −9.81) m/s².
++x is posterior (a swallow moves the bolus to larger x), +z superior, gravity (0, 0, −9.8) m/s² (ArtiSynth's).
 SI units throughout. The liquid runs on the scene's device (``--device cuda:0``); the tongue on the CPU.
 """
 
@@ -86,7 +86,7 @@ class Swallow(Scene):
                            help="expected largest flow speed: the speed of sound is 10x this"),
         "x_back": Param(0.1208, unit="m", range=(1e-6, None), help="posterior limit of the seeding region"),
         "epiglottis": Param("obstacle", choices=("obstacle", "drop"), help="the epiglottis as a skinned obstacle, or left out"),
-        "gravity": Param(True, help="gravity (-z, 9.81 m/s^2) on the tongue and the liquid"),
+        "gravity": Param(True, help="gravity (-z, 9.8 m/s^2, ArtiSynth's) on the tongue and the liquid"),
         "refactor_every": Param(0, range=(0, None), help="refactor the tongue's implicit system every k steps; "
                                 "0: automatic (1 with contact, which needs it, 10 without)"),
         "contact": Param(True, help="the tongue's contacts (which: contacts); the tongue solver then refactors every step"),
@@ -165,7 +165,7 @@ class Swallow(Scene):
     def setup(self, recorder):
         from warpskin.airway import build_upper_airway
         from warpskin.coupling import CoupledSolver, SkinFluid
-        from warpskin.dynamics.tongue import TONGUE_INTEGRATOR
+        from warpskin.dynamics.tongue import TONGUE_GRAVITY, TONGUE_INTEGRATOR
         from warpskin.io.swallow_probe import PROBE_FILE, read_swallow_excitations
         from warpskin.io.trimesh import TriMesh
         from warpskin.lumen import seed_bolus
@@ -174,7 +174,7 @@ class Swallow(Scene):
         from .airway import record_masters
 
         p, data, dx = self.p, self.data, float(self.p["dx"])
-        g = (0.0, 0.0, -9.81) if p["gravity"] else (0.0, 0.0, 0.0)
+        g = TONGUE_GRAVITY if p["gravity"] else (0.0, 0.0, 0.0)
         self.upper = ua = build_upper_airway(
             data, palate=p["palate"], palate_curve=p["palate_curve"] or None, lumen=True,
             epiglottis=p["epiglottis"] == "obstacle", ring_spacing=max(2.0 * dx, 1.0e-3),

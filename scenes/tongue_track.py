@@ -112,7 +112,7 @@ class TongueTrack(Scene):
     description = "tongue-track: the ArtiSynth tongue tracking probes/invTargetPos by inverse excitations (needs the data)"
     params = {
         "data": Param("", help="airway data folder (default: $WARPSKIN_AIRWAY_DATA or ../shared/data/artisynth-airway)"),
-        "gravity": Param(True, help="gravity on the tongue (-z, 9.81 m/s^2)"),
+        "gravity": Param(True, help="gravity on the tongue (-z, 9.8 m/s^2, ArtiSynth's)"),
         "contact": Param(True, help="tongue-maxilla contact, solved with the step"),
         "contact_margin": Param(4.0e-3, unit="m", help="contact detection distance"),
         "contact_spacing": Param(2.0e-3, unit="m", help="largest spacing of the maxilla's contact points"),
@@ -131,10 +131,10 @@ class TongueTrack(Scene):
                 raise InputError(f"tongue-track: {key} must be a positive length in m (got {p[key]})")
         self.data = find_airway_data(p["data"])
         from warpskin.coupling import CoupledSolver, fem_collidable, world_collidable
-        from warpskin.dynamics.tongue import build_tongue
+        from warpskin.dynamics.tongue import TONGUE_GRAVITY, TONGUE_INTEGRATOR, build_tongue
         from warpskin.io.artisynth import load_rigid_meshes
 
-        g = (0.0, 0.0, -9.81) if p["gravity"] else (0.0, 0.0, 0.0)
+        g = TONGUE_GRAVITY if p["gravity"] else (0.0, 0.0, 0.0)
         tm = build_tongue(self.data, scalar="float64", gravity=g)
         self.model, self.tongue = tm.model, tm.tongue
         pairs = []
@@ -142,7 +142,9 @@ class TongueTrack(Scene):
             maxilla = load_rigid_meshes(self.data, ["maxilla"])["maxilla"].mesh
             mx = world_collidable(maxilla, "maxilla", spacing=float(p["contact_spacing"]))
             pairs = [(mx, fem_collidable(self.model, self.model.fems[0], name="tongue"))]
-        self.solver = CoupledSolver(self.model, contact_pairs=pairs, margin=float(p["contact_margin"]))
+        # ArtiSynth steps this tongue with its Trapezoidal integrator (BadinJawHyoid)
+        self.solver = CoupledSolver(self.model, contact_pairs=pairs, margin=float(p["contact_margin"]),
+                                    integrator=TONGUE_INTEGRATOR)
         self.tracker = make_tongue_tracker(self.solver, self.data, p)
         self.state = self.model.state()
         self.control = self.model.control()
