@@ -4,6 +4,13 @@
 # Here, before the calls (the airway data must travel as an ignored, carried folder; it is never committed):
 #   ../shared/tools/gpu-warp            # Warp in three parts under .gpu/ (one `run` call each, back to back)
 #   mkdir -p .gpujob && echo /.gpujob/ >> .git/info/exclude && cp -r ../shared/data/artisynth-airway .gpujob/data
+# Two calls instead of gpu-warp's three (each call may carry 64 MiB; the two halves are 49 MiB):
+#   mkdir -p .gpu/a .gpu/b && cat .gpu/part0/* .gpu/part1/* .gpu/part2/* > /tmp/w.tar.xz &&
+#     split -n 2 -d -a 1 /tmp/w.tar.xz /tmp/w.tar.xz. && mv /tmp/w.tar.xz.0 .gpu/a/ && mv /tmp/w.tar.xz.1 .gpu/b/
+#   run(carry=[".gpu/a", ".gpujob"], command="mkdir -p .gpu/wp && cp .gpu/a/* .gpu/wp/")
+#   run(carry=[".gpu/b"], command="cp .gpu/b/* .gpu/wp/ && mkdir -p .gpu/site && cat .gpu/wp/w.tar.xz.* | python3 -c
+#       \"import sys,tarfile; tarfile.open(fileobj=sys.stdin.buffer, mode='r|xz').extractall('.gpu/site')\" &&
+#       SWALLOW_WALL=200 bash docs/experiments/gpu_job.sh swallow skinning")
 # Then, after gpu-warp's three calls (the third unpacks Warp into .gpu/site), while the machine is warm:
 #   run(carry=[".gpujob"], command="bash docs/experiments/gpu_job.sh swallow bench")
 #   run(carry=[".gpujob"], command="bash docs/experiments/gpu_job.sh swallow_dfsph benchfull")
