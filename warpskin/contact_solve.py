@@ -72,13 +72,7 @@ class ContactLCP:
         self.rounds = 0
 
     def __getitem__(self, key):  # the mapping view used by the tracking controller
-        return dict(base=self.base, Nred=self.Nred, Y=self.Y, D=self.D, rows=self.k, set=self.set)[key]
-
-    def get(self, key, default=None):
-        try:
-            return self[key]
-        except KeyError:
-            return default
+        return dict(base=self.base, Nred=self.Nred, Y=self.Y, D=self.D, rows=self.k)[key]
 
     def _rows_of(self, contacts):
         c = np.asarray(contacts, np.int64)
