@@ -7,6 +7,9 @@ counts the bytes of every array the kernel reads or writes once (a lower bound o
 
 from __future__ import annotations
 
+import json
+import sys
+
 import numpy as np
 
 from ._common import add_common_arguments, best_time, machine_info, peak_bandwidth, print_results
@@ -46,6 +49,24 @@ def make_problem(V: int, F: int, case: str, seed: int = 0):
     X = rng.uniform(-1, 1, size=(P, 3))
     x = X + 0.05 * rng.normal(size=(P, 3))
     return p0, master, w, T0, T, X, x
+
+
+def csr_weights(master, w, F: int, P: int):
+    """:class:`SkinWeights` of a problem whose vertices have 4 distinct masters each (``master`` (V, 4):
+    frame k ≥ 0 or point −1 − j; ``w`` (V, 4) summing to 1), in the order ``make_skin_weights`` gives:
+    per vertex, frames first by decreasing weight, then points. O(V), for the benchmark's large sizes."""
+    from ..skinning.weights import SkinWeights
+
+    V = len(master)
+    order = np.argsort((master < 0) * 2.0 + (1.0 - w), axis=1, kind="stable")
+    m = np.take_along_axis(master, order, 1).ravel().astype(np.int32)
+    ww = np.take_along_axis(w, order, 1).ravel()
+    start = np.arange(0, 4 * V + 1, 4, dtype=np.int64)
+    if start[-1] > np.iinfo(np.int32).max:
+        raise ValueError(f"{V} vertices × 4 connections overflow the int32 offsets")
+    return SkinWeights(num_vertices=V, num_frames=int(F), num_points=int(P), start=start.astype(np.int32), master=m,
+                       weight=ww, base_weight=np.zeros(V), sources={"frames": int((m >= 0).sum()), "points": int((m < 0).sum()),
+                                                               "elements": 0})
 
 
 # ----------------------------------------------------------------------------- NumPy reference
@@ -178,14 +199,17 @@ def run_case(case, V, F, device, repeat, with_numpy):
     from ..skinning import Skin, make_skin_weights
 
     p0, master, w, T0, T, X, x = make_problem(V, F, case)
-    vv = np.repeat(np.arange(V), 4)
     m = master.ravel()
-    wf = w.ravel()
-    fr = m >= 0
     P = len(X)
-    weights = make_skin_weights(
-        V, num_frames=F, num_points=P, frames=(vv[fr], m[fr], wf[fr]), points=(vv[~fr], -1 - m[~fr], wf[~fr]) if (~fr).any() else None
-    )
+    if V <= 2_000_000:  # the public, validating constructor
+        vv = np.repeat(np.arange(V), 4)
+        wf = w.ravel()
+        fr = m >= 0
+        weights = make_skin_weights(
+            V, num_frames=F, num_points=P, frames=(vv[fr], m[fr], wf[fr]), points=(vv[~fr], -1 - m[~fr], wf[~fr]) if (~fr).any() else None
+        )
+    else:  # millions of vertices: the same CSR tables built directly (make_skin_weights' sort costs minutes here)
+        weights = csr_weights(master, w, F, P)
     blending = case if case in ("dual-quaternion", "dib") else "linear"
     skin = Skin(p0, weights, frame_rest_poses=T0, point_rest_positions=X, blending=blending, device=device)
     skin.set_masters(T, x)
@@ -261,5 +285,6 @@ def main(args) -> int:
         for case in args.cases:
             with_numpy = not args.no_numpy and V <= args.numpy_max
             rows.append(run_case(case, int(V), args.frames, device, args.repeat, with_numpy))
+            print(json.dumps(rows[-1]), file=sys.stderr, flush=True)  # progress: a timed-out run keeps its rows
     print_results("skinning (4 influences per vertex)", rows, machine_info(device), as_json=args.json)
     return 0
