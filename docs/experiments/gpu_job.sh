@@ -15,6 +15,12 @@
 #       bash docs/experiments/gpu_job.sh swallow skinning")
 # Every later call while the machine is warm: run(carry=[".gpujob"], command="bash docs/experiments/gpu_job.sh MODE ...")
 # (seen 2026-12-25 on an H100: the machine came at the first request, the two calls took 0.2 s each).
+# PARDISO there (the host has no MKL): carry MKL's runtime too (~60 MB xz; the libraries MKL loads here for
+# a sequential LP64 PARDISO: rt, core, intel_lp64, sequential, def, vml_def, avx2, vml_avx2, and pypardiso):
+#   tar -cf - -C .venv/lib libmkl_{rt,core,intel_lp64,sequential,def,vml_def,avx2,vml_avx2}.so.3 \
+#     -C python3.11/site-packages pypardiso | xz -6 -T2 > /tmp/mkl.tar.xz
+# split everything (Warp + MKL) into parts of <= 55 MB, stage them all under /tmp/wp, and unpack MKL into /tmp/mkl;
+# this script then exports what PARDISO needs (PYPARDISO_MKL_RT, LD_LIBRARY_PATH, MKL_THREADING_LAYER=SEQUENTIAL).
 # At most 8 files come back from $OUT per call: keep to about two modes a call.
 # Each MODE writes JSON (and its stderr) under $OUT:
 #   swallow | swallow_dfsph   docs/experiments/swallow_profile.py: the 1 s swallow at the paper's resolution,
@@ -31,6 +37,11 @@
 set -u
 site=/tmp/site; [ -d "$site/warp" ] || site=$PWD/.gpu/site
 export PYTHONPATH=$site PYTHONUNBUFFERED=1 WARP_CACHE_PATH=/tmp/warpcache WARPSKIN_AIRWAY_DATA=$PWD/.gpujob/data
+if [ -f /tmp/mkl/libmkl_rt.so.3 ]; then  # PARDISO: MKL's runtime carried over (see the header), sequential
+  export PYTHONPATH=$PYTHONPATH:/tmp/mkl LD_LIBRARY_PATH=/tmp/mkl${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH} PYPARDISO_MKL_RT=/tmp/mkl/libmkl_rt.so.3 \
+    MKL_THREADING_LAYER=SEQUENTIAL MKL_INTERFACE_LAYER=LP64 MKL_ENABLE_INSTRUCTIONS=AVX2
+  python3 -c "from warpskin.dynamics.pardiso import _lib; import warpskin.dynamics.pardiso as p; print('pardiso', _lib() is not None, p.LOAD_ERROR)" > $OUT/pardiso.txt 2>&1
+fi
 python3 -m pip install -q --no-deps --no-build-isolation -e . > $OUT/pip.log 2>&1 || { cat $OUT/pip.log; exit 1; }
 nvidia-smi --query-gpu=name,driver_version,memory.total,clocks.max.mem --format=csv > $OUT/gpu.txt 2>&1
 D=.gpujob/data
