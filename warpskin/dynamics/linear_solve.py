@@ -18,6 +18,19 @@ from .cg import WarpCG
 from .minres import make_minres_solver
 
 
+
+def _lu_solve(lu, b):
+    """``lu.solve(b)`` for b (n,) or (n, k). SciPy's SuperLU solves several right-hand sides together
+    3–6× slower per column than one at a time (measured with SciPy 1.17 on a 3375-dof 3-D system:
+    35 against 5.6 ms a column for 27 columns), so its columns go one by one; PARDISO takes them together."""
+    if isinstance(lu, spla.SuperLU) and b.ndim == 2 and b.shape[1] > 1:
+        out = np.empty(b.shape, dtype=np.result_type(b.dtype, np.float64))
+        for j in range(b.shape[1]):
+            out[:, j] = lu.solve(np.ascontiguousarray(b[:, j]))
+        return out
+    return lu.solve(b)
+
+
 @dataclass
 class StepSystem:
     """The linear system of a solver's last Newton solve, kept for extra right-hand sides (e.g. an
@@ -219,10 +232,10 @@ class LinearSolveMixin:
             self.kkt_factorisations = getattr(self, "kkt_factorisations", 0) + 1
 
         def direct(b, lu=cache["lu"], refine=cache["refine"]):
-            x = lu.solve(b)
+            x = _lu_solve(lu, b)
             if refine:
                 for _ in range(2):
-                    x += lu.solve(b - K @ x)
+                    x += _lu_solve(lu, b - K @ x)
             return x
 
         def many(B):  # several right-hand sides: the direct solve with this step's own factorisation
