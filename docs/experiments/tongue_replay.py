@@ -3,7 +3,7 @@ tracked nodes 919/873/859 against probes/invTargetPos (data README 9), the tip's
 volume, and the wall time. Prints one JSON line.
 
     .venv/bin/python docs/experiments/tongue_replay.py [--incomp auto|off] [--integrator trapezoidal|backward-euler]
-        [--dt 0.005] [--t-end 1.0] [--contact] [--kkt-reuse 1]
+        [--dt 0.005] [--t-end 1.0] [--contact [maxilla|jaw|maxilla,jaw]] [--kkt-reuse 1]
         [--gravity 9.8] [--fidelity artisynth|previous] [--bulk element|gauss]
 """
 
@@ -32,14 +32,25 @@ def replay(data, *, incomp="auto", integrator="trapezoidal", dt=0.005, t_end=1.0
     sched = read_swallow_excitations(data / PROBE_FILE, m.exciter_names)
     tgt = read_numeric_probe(data / "probes" / "invTargetPos", value_scale=1e-3)
     kw = dict(integrator=integrator, kkt_reuse=kkt_reuse)
-    if contact:
-        from warpskin.coupling import CoupledSolver, fem_collidable, world_collidable
+    if contact:  # "maxilla", "jaw" or "maxilla,jaw": the pairs of the swallow scene (UpperAirway.contact_pairs)
+        from warpskin.coupling import Collidable, CoupledSolver, fem_collidable, world_collidable
         from warpskin.io.artisynth import load_rigid_meshes
 
-        rigid = load_rigid_meshes(data, ["maxilla"])
-        maxilla = world_collidable(rigid["maxilla"].mesh, "maxilla", spacing=2e-3)
-        solver = CoupledSolver(m, contact_pairs=[(maxilla, fem_collidable(m, m.fems[0], name="tongue"))],
-                               margin=4e-3, **kw)
+        names = [n for n in str(contact).split(",") if n]
+        if any(n not in ("maxilla", "jaw") for n in names):
+            raise SystemExit(f"--contact: maxilla, jaw or maxilla,jaw (got {contact!r})")
+        rigid = load_rigid_meshes(data, names)
+        pairs = []
+        if "maxilla" in names:
+            maxilla = world_collidable(rigid["maxilla"].mesh, "maxilla", spacing=2e-3)
+            pairs.append((maxilla, fem_collidable(m, m.fems[0], name="tongue")))
+        if "jaw" in names:  # free tongue surface nodes against the closed jaw (ArtiSynth: collideTongueJaw)
+            from warpskin.skinning.distance_weights import fem_surface
+
+            free = np.setdiff1d(np.unique(fem_surface(tm.tongue.hexes)), tm.fixed_nodes)
+            pts = Collidable("tongue nodes", "fem", np.zeros((0, 3), np.int32), nodes=free)
+            pairs.append((pts, world_collidable(rigid["jaw"].mesh, "jaw")))
+        solver = CoupledSolver(m, contact_pairs=pairs, margin=4e-3, **kw)
     else:
         solver = ImplicitEulerSolver(m, **kw)
     s, c = m.state(), m.control()
@@ -84,7 +95,8 @@ if __name__ == "__main__":
     ap.add_argument("--integrator", default="trapezoidal")
     ap.add_argument("--dt", type=float, default=0.005)
     ap.add_argument("--t-end", type=float, default=1.0)
-    ap.add_argument("--contact", action="store_true")
+    ap.add_argument("--contact", nargs="?", const="maxilla", default=None,
+                    help="contact pairs: maxilla (the default of a bare --contact), jaw, or maxilla,jaw")
     ap.add_argument("--kkt-reuse", type=int, default=1)
     ap.add_argument("--gravity", type=float, default=9.8, help="m/s^2 (ArtiSynth: 9.8)")
     ap.add_argument("--fidelity", default="artisynth", help="build_tongue fidelity: artisynth | previous")
