@@ -4,7 +4,12 @@ volume, and the wall time. Prints one JSON line.
 
     .venv/bin/python docs/experiments/tongue_replay.py [--incomp auto|off] [--integrator trapezoidal|backward-euler]
         [--dt 0.005] [--t-end 1.0] [--contact [maxilla|jaw|maxilla,jaw]] [--kkt-reuse 1]
-        [--gravity 9.8] [--fidelity artisynth|previous] [--bulk element|gauss]
+        [--gravity 9.8] [--fidelity artisynth|previous] [--bulk element|gauss] [--initial rest|artisynth]
+        [--jaw-pose code|tongue]
+
+``--initial artisynth`` starts from ArtiSynth's t = 0 state (``TongueModel.artisynth_state``: the jaw and
+hyoid nodes where its attachments put them, the rest posture elsewhere); ``--jaw-pose`` picks the jaw
+centre for it ("code": the teeth-smoothed mesh's, as the code runs; "tongue": the one the rest file fits).
 """
 
 import argparse
@@ -22,7 +27,7 @@ NODES = (919, 873, 859)
 
 
 def replay(data, *, incomp="auto", integrator="trapezoidal", dt=0.005, t_end=1.0, contact=False, kkt_reuse=1,
-           gravity=9.8, fidelity="artisynth", bulk=None):
+           gravity=9.8, fidelity="artisynth", bulk=None, initial="rest", jaw_pose="code"):
     from warpskin.dynamics.solver import ImplicitEulerSolver
 
     data = pathlib.Path(data)
@@ -53,7 +58,7 @@ def replay(data, *, incomp="auto", integrator="trapezoidal", dt=0.005, t_end=1.0
         solver = CoupledSolver(m, contact_pairs=pairs, margin=4e-3, **kw)
     else:
         solver = ImplicitEulerSolver(m, **kw)
-    s, c = m.state(), m.control()
+    s, c = (m.state() if initial == "rest" else tm.artisynth_state(jaw_pose)), m.control()
     if m.stiffening is not None and getattr(m.stiffening, "lag", False):
         m.stiffening.reset(np.zeros(len(m.exciter_names)))  # ArtiSynth: the probe is first applied at t1
     es = m.element_sets[0]
@@ -81,6 +86,7 @@ def replay(data, *, incomp="auto", integrator="trapezoidal", dt=0.005, t_end=1.0
     errs = np.array(errs) * 1e3
     every = max(1, int(round(0.1 / dt)))
     return dict(incomp=incomp, integrator=integrator, dt=dt, contact=contact, gravity=gravity, fidelity=fidelity, bulk=bulk,
+                initial=initial, jaw_pose=jaw_pose if initial != "rest" else None,
                 status=status, steps=len(errs), err_every_0p1s_mm=np.round(errs[every - 1::every], 2).tolist(),
                 rms_mm={str(nd): float(np.sqrt((errs[:, i] ** 2).mean())) for i, nd in enumerate(NODES)},
                 max_mm={str(nd): float(errs[:, i].max()) for i, nd in enumerate(NODES)},
@@ -101,7 +107,9 @@ if __name__ == "__main__":
     ap.add_argument("--gravity", type=float, default=9.8, help="m/s^2 (ArtiSynth: 9.8)")
     ap.add_argument("--fidelity", default="artisynth", help="build_tongue fidelity: artisynth | previous")
     ap.add_argument("--bulk", default=None, help="override the bulk term: element | gauss")
+    ap.add_argument("--initial", default="rest", choices=("rest", "artisynth"))
+    ap.add_argument("--jaw-pose", default="code", choices=("code", "tongue"))
     a = ap.parse_args()
     print(json.dumps(replay(a.data, incomp=a.incomp, integrator=a.integrator, dt=a.dt, t_end=a.t_end,
                             contact=a.contact, kkt_reuse=a.kkt_reuse, gravity=a.gravity, fidelity=a.fidelity,
-                            bulk=a.bulk)))
+                            bulk=a.bulk, initial=a.initial, jaw_pose=a.jaw_pose)))

@@ -48,6 +48,20 @@ class TongueModel:
     tongue: object
     fixed_nodes: np.ndarray
     segment_offsets: np.ndarray
+    jaw_on_body: bool = False
+
+    def artisynth_state(self, jaw_pose: str = "code"):
+        """The model's state at ArtiSynth's t = 0 in the airway demos: every node at the rest posture
+        except the jaw- and hyoid-attached ones, which sit where ArtiSynth's attachments put them
+        (:func:`artisynth_initial_positions`), zero velocities. Only for a tongue whose jaw nodes are
+        fixed (``build_tongue(jaw_body=None)``)."""
+        if self.jaw_on_body:
+            raise InputError("TongueModel.artisynth_state: the jaw nodes are attached to a body here; move the"
+                             " body instead (only the fixed-jaw tongue of build_tongue(jaw_body=None) is supported)")
+        s = self.model.state()
+        n = len(self.tongue.rest_points)
+        s.node_q[:n] = artisynth_initial_positions(self.tongue, jaw_pose)
+        return s
 
 
 #: ArtiSynth's gravity (dynjaw JawModel: 9.8 m/s² × 1000 in mm; MechModel's default (0, 0, −9.8))
@@ -118,7 +132,37 @@ def build_tongue(data, *, device="cpu", scalar: str = "float32", gravity=TONGUE_
     model = b.finalize(device, scalar=scalar)
     if stiffening:
         model.stiffening = _Stiffener(model, tongue, mats["bundle"], mat.stiffening_gain, lag=stiffening_lag)
-    return TongueModel(model, tongue, fixed, np.asarray(offsets))
+    return TongueModel(model, tongue, fixed, np.asarray(offsets), jaw_on_body=jaw_body is not None)
+
+
+#: ArtiSynth's tongueBackward (BadinJawHyoidTongue.addTongueToJaw): +2 mm in x after the scale to mm
+TONGUE_BACKWARD = np.array([2.0e-3, 0.0, 0.0])
+
+
+def artisynth_initial_positions(tongue, jaw_pose: str = "code") -> np.ndarray:
+    """(948, 3) m node positions of ArtiSynth's airway tongue at t = 0, from a parsed ``Tongue``.
+
+    ``BadinJawHyoidTongue.build`` attaches the 59 jaw and 56 hyoid nodes to their bodies in the
+    tongue.node geometry (+2 mm in x, :data:`TONGUE_BACKWARD`), with the jaw frame at its mesh's centre
+    of mass; ``attach()`` then moves the jaw to ``jawRestPose_symmetric`` and sets every node, attached
+    or not, to ``tongue_rest_il01.txt``, resetting the rest positions. The attachments' local positions
+    are not updated, so ``MechSystemBase.initialize`` → ``updatePosState`` → ``updateAttachmentPos``
+    puts the attached nodes back at their attachment positions: the hyoid (not moved) ones at
+    tongue.node + 2 mm, 0.10 mm (mean) / 0.24 mm (max) from the rest file, the jaw ones at R·x + t with
+    (R, t) of :func:`warpskin.io.artisynth_airway.jaw_rest_transform` (``jaw_pose`` "code": the
+    teeth-smoothed mesh's centre of mass, as the code runs, 0.74 mm from the rest file; "tongue": the
+    centre the rest file fits, which reproduces it to 1e-7 m). All other nodes (and the styloid ones)
+    stay at the rest posture, so the tongue starts slightly strained against its rest configuration."""
+    from ..io.artisynth_airway import jaw_rest_transform
+
+    R, t = jaw_rest_transform(jaw_pose)
+    q = np.array(tongue.rest_points, dtype=np.float64, copy=True)
+    attached = np.asarray(tongue.node_file_points, dtype=np.float64) + TONGUE_BACKWARD
+    hy = np.asarray(tongue.hyoid_nodes, dtype=np.int64)
+    jw = np.asarray(tongue.jaw_nodes, dtype=np.int64)
+    q[hy] = attached[hy]
+    q[jw] = attached[jw] @ R.T + t
+    return q
 
 
 class _Stiffener:
