@@ -5,11 +5,13 @@
   computed and the positions its tongue *reached* under them (docs/experiments/tongue_invtongue_replay.py;
   HexTongueDemo in the tongue.node geometry, gravity 0, ConstrainedBackwardEuler at 10 ms). The first 0.2 s
   are embedded below: 11 exciters every 10 ms (6 significant digits) and 5 of the 22 recorded nodes.
+* ``HexTongueDemo.setVolumeDepMaxForce`` and the exciters, transliterated from the Java in float64.
 * ``BadinJawHyoidTongue``'s start-up: the attachments made in the tongue.node geometry put the jaw and
   hyoid nodes back where they were attached when the run initialises (``TongueModel.artisynth_state``).
 """
 
 import numpy as np
+import pytest
 
 from warpskin.dynamics.solver import ImplicitEulerSolver
 from warpskin.dynamics.tongue import build_tongue
@@ -130,11 +132,89 @@ def test_artisynth_initial_state_puts_attached_nodes_back_where_they_were_attach
 
 
 def test_artisynth_state_refuses_a_jaw_on_a_body():
-    import pytest
-
     from warpskin.dynamics.tongue import TongueModel
     from warpskin.errors import InputError
 
     tm = TongueModel(None, None, np.zeros(0, np.int64), np.zeros(1, np.int64), jaw_on_body=True)
     with pytest.raises(InputError, match="attached to a body"):
         tm.artisynth_state()
+
+
+def _hex_volumes_gauss(points, hexes):
+    """Trilinear hex volumes by 2×2×2 Gauss quadrature (ArtiSynth's FemElement3d.computeVolumes), float64,
+    VTK corner order."""
+    s = np.array([[-1, -1, -1], [1, -1, -1], [1, 1, -1], [-1, 1, -1], [-1, -1, 1], [1, -1, 1], [1, 1, 1], [-1, 1, 1]],
+                 dtype=np.float64)
+    g = 1.0 / np.sqrt(3.0)
+    X = points[hexes]  # (e, 8, 3)
+    vol = np.zeros(len(hexes))
+    for xi in (-g, g):
+        for eta in (-g, g):
+            for zeta in (-g, g):
+                q = np.array([xi, eta, zeta])
+                dN = np.empty((8, 3))
+                for a in range(8):
+                    f = 1.0 + s[a] * q
+                    dN[a] = s[a] * np.array([f[1] * f[2], f[0] * f[2], f[0] * f[1]]) / 8.0
+                J = np.einsum("eai,aj->eij", X, dN)
+                vol += np.linalg.det(J)
+    return vol
+
+
+def test_fibre_max_forces_and_exciter_gains_are_artisynths(wp, airway_data):
+    """HexTongueDemo.setMuscleProps → setVolumeDepMaxForce(scaleByFascicle = true), transliterated here in
+    float64 from the Java (not from warpskin.io): F from MuscleMaxForce.txt, halved for _L/_R bundles; each
+    fibre F·V, V the summed quadrature volumes (tongue.node geometry, before the rest posture) of the
+    bundle's elements that hold both end nodes, else the mean over the bundle's elements holding the first
+    node; then × F / Σ over fascicles of the fascicle's largest fibre. The built model's 1574 line muscles
+    carry these forces to 1e-12, and the exciters drive them with ArtiSynth's gains: each bilateral exciter
+    gain 1 on both bundles, SL on its one bundle, SL_L on SL fibres 0–107 and SL_R on 90–197 (the
+    midline fascicles 10–11 under both)."""
+    import pathlib
+
+    tm = build_tongue(airway_data, scalar="float64")
+    t, m = tm.tongue, tm.model
+    vol = _hex_volumes_gauss(t.node_file_points, t.hexes)
+    deps = {}
+    for e, h in enumerate(t.hexes):
+        for n in h:
+            deps.setdefault(int(n), set()).add(e)
+    table = dict(ln.split() for ln in pathlib.Path(airway_data, "tongue", "MuscleMaxForce.txt").read_text().splitlines()
+                 if ln.strip())
+    fmax = np.array([mu["fmax"] for mu in m.muscles])
+    k = 0
+    for bi, b in enumerate(t.bundles):
+        F = float(table[b.name.split("_")[0]]) / (2.0 if "_" in b.name else 1.0)
+        elems = [int(e) for e in b.elements]
+        forces, fasc = [], []
+        for j, fas in enumerate(b.fascicles):
+            for n0, n1 in zip(fas[:-1], fas[1:]):
+                e0, e1 = deps.get(int(n0), set()), deps.get(int(n1), set())
+                both = [e for e in elems if e in e0 and e in e1]
+                if both:
+                    v = sum(vol[e] for e in both)
+                else:
+                    first = [e for e in e0 if e in elems]
+                    v = sum(vol[e] for e in first) / len(first)
+                forces.append(F * v)
+                fasc.append(j)
+        forces, fasc = np.array(forces), np.array(fasc)
+        S = F / sum(forces[fasc == j].max() for j in range(len(b.fascicles)))
+        ref = forces * S
+        got = fmax[k:k + len(ref)]
+        assert np.allclose(got, ref, rtol=1e-12, atol=0), b.name
+        assert sum(got[fasc == j].max() for j in range(len(b.fascicles))) == pytest.approx(F, rel=1e-12)
+        assert tm.segment_offsets[bi] == k
+        k += len(ref)
+    assert k == len(m.muscles) == 1574
+    G = m.muscle_exciter_gains
+    so = tm.segment_offsets
+    names = list(m.exciter_names)
+    for j, b in enumerate(t.bundles[:20:2]):
+        col = G[:, names.index(b.name.split("_")[0])]
+        assert np.all(col[so[2 * j]:so[2 * j + 2]] == 1.0) and col.sum() == so[2 * j + 2] - so[2 * j]
+    sl = slice(so[20], so[21])
+    assert np.all(G[sl, names.index("SL")] == 1.0) and G[:, names.index("SL")].sum() == 198
+    for name, lo, hi in (("SL_L", 0, 108), ("SL_R", 90, 198)):
+        col = G[:, names.index(name)]
+        assert np.all(col[so[20] + lo:so[20] + hi] == 1.0) and col.sum() == hi - lo
