@@ -218,3 +218,46 @@ def test_fibre_max_forces_and_exciter_gains_are_artisynths(wp, airway_data):
     for name, lo, hi in (("SL_L", 0, 108), ("SL_R", 90, 198)):
         col = G[:, names.index(name)]
         assert np.all(col[so[20] + lo:so[20] + hi] == 1.0) and col.sum() == hi - lo
+
+
+def test_tracking_controller_solves_artisynths_own_problem_as_artisynth_does(wp, airway_data):
+    """TongueInvDemo 'protrude' as ArtiSynth set it up (docs/experiments/tongue_invtongue_track.py): the 14
+    tip nodes' targets move 10 mm forward along maspack's cubic through 0, 1, 0 at t = 0, 0.5, 1 s
+    (``protrude.txt``; its 10 ms samples are ``ref_target_position.txt`` to 1e-14 m), the 8 lateral ones
+    stay; the 11 bilateral exciters, normalised H, w_a = w_d = 0.01, no jump limit. Over the first 0.2 s
+    ArtiSynth's controller left the 22 targets 0.659 mm RMS behind (its recorded positions); warpskin's, on
+    the tongue that replays ArtiSynth's, within 0.2 mm of that (measured 0.77 mm), with the main
+    excitations' histories those of ArtiSynth (correlation ≥ 0.95; measured 0.99–1.0) at 0.45–0.78 of its peaks."""
+    import dataclasses
+
+    from warpskin.airway import BlendCurve
+    from warpskin.dynamics.targets import NodeTarget, Trajectory
+    from warpskin.dynamics.tracking import TrackingController
+    from warpskin.io import artisynth as art
+
+    tracked = (338, 339, 340, 341, 919, 359, 926, 361, 751, 752, 753, 754, 772, 774, 166, 301, 299, 141, 579,
+               554, 712, 714)
+    t = art.load_tongue(airway_data)
+    tm = build_tongue(dataclasses.replace(t, rest_points=t.node_file_points.copy()), scalar="float64",
+                      gravity=(0.0, 0.0, 0.0))
+    m = tm.model
+    b = BlendCurve([0.0, 0.5, 1.0], [0.0, 1.0, 0.0], "cubic")
+    times = np.round(np.arange(0, 21) * 0.01, 10)
+    shift = np.array([[-0.01 * b.at(x), 0.0, 0.0] for x in times])
+    targets = [NodeTarget(n, Trajectory(times, t.node_file_points[n] + (shift if i < 14 else np.zeros_like(shift))))
+               for i, n in enumerate(tracked)]
+    ctl = TrackingController(ImplicitEulerSolver(m, integrator="backward-euler"), targets, exciters=list(EXCITERS),
+                             w_a=0.01, w_d=0.01, max_jump=None)
+    s, c = m.state(), m.control()
+    A, err = [], []
+    for k in range(1, 21):
+        A.append(ctl.step(s, s, c, 0.01).copy())
+        ref = np.array([tg.trajectory.positions[k] for tg in targets])
+        err.append(np.linalg.norm(s.node_q[list(tracked)] - ref, axis=1))
+    rms = np.sqrt((np.array(err) ** 2).mean())
+    assert abs(rms - 0.659e-3) < 0.2e-3, rms
+    A = np.array(A)
+    for name in ("GGM", "MH", "VERT", "TRANS"):
+        j = EXCITERS.index(name)
+        assert np.corrcoef(A[:, j], PROTRUDE_EXC[1:, j])[0, 1] > 0.95, name
+        assert 0.3 < A[:, j].max() / PROTRUDE_EXC[:, j].max() < 1.5, name  # measured 0.45 (MH) – 0.78 (TRANS)
