@@ -3,8 +3,13 @@ tracked nodes 919/873/859 against probes/invTargetPos (data README 9), the tip's
 volume, and the wall time. Prints one JSON line.
 
     .venv/bin/python docs/experiments/tongue_replay.py [--incomp auto|off] [--integrator trapezoidal|backward-euler]
-        [--dt 0.005] [--t-end 1.0] [--contact] [--kkt-reuse 1]
-        [--gravity 9.8] [--fidelity artisynth|previous] [--bulk element|gauss]
+        [--dt 0.005] [--t-end 1.0] [--contact [maxilla|jaw|maxilla,jaw]] [--kkt-reuse 1]
+        [--gravity 9.8] [--fidelity artisynth|previous] [--bulk element|gauss] [--initial rest|artisynth]
+        [--jaw-pose code|tongue]
+
+``--initial artisynth`` starts from ArtiSynth's t = 0 state (``TongueModel.artisynth_state``: the jaw and
+hyoid nodes where its attachments put them, the rest posture elsewhere); ``--jaw-pose`` picks the jaw
+centre for it ("code": the teeth-smoothed mesh's, as the code runs; "tongue": the one the rest file fits).
 """
 
 import argparse
@@ -22,7 +27,7 @@ NODES = (919, 873, 859)
 
 
 def replay(data, *, incomp="auto", integrator="trapezoidal", dt=0.005, t_end=1.0, contact=False, kkt_reuse=1,
-           gravity=9.8, fidelity="artisynth", bulk=None):
+           gravity=9.8, fidelity="artisynth", bulk=None, initial="rest", jaw_pose="code"):
     from warpskin.dynamics.solver import ImplicitEulerSolver
 
     data = pathlib.Path(data)
@@ -32,17 +37,28 @@ def replay(data, *, incomp="auto", integrator="trapezoidal", dt=0.005, t_end=1.0
     sched = read_swallow_excitations(data / PROBE_FILE, m.exciter_names)
     tgt = read_numeric_probe(data / "probes" / "invTargetPos", value_scale=1e-3)
     kw = dict(integrator=integrator, kkt_reuse=kkt_reuse)
-    if contact:
-        from warpskin.coupling import CoupledSolver, fem_collidable, world_collidable
+    if contact:  # "maxilla", "jaw" or "maxilla,jaw": the pairs of the swallow scene (UpperAirway.contact_pairs)
+        from warpskin.coupling import Collidable, CoupledSolver, fem_collidable, world_collidable
         from warpskin.io.artisynth import load_rigid_meshes
 
-        rigid = load_rigid_meshes(data, ["maxilla"])
-        maxilla = world_collidable(rigid["maxilla"].mesh, "maxilla", spacing=2e-3)
-        solver = CoupledSolver(m, contact_pairs=[(maxilla, fem_collidable(m, m.fems[0], name="tongue"))],
-                               margin=4e-3, **kw)
+        names = [n for n in str(contact).split(",") if n]
+        if any(n not in ("maxilla", "jaw") for n in names):
+            raise SystemExit(f"--contact: maxilla, jaw or maxilla,jaw (got {contact!r})")
+        rigid = load_rigid_meshes(data, names)
+        pairs = []
+        if "maxilla" in names:
+            maxilla = world_collidable(rigid["maxilla"].mesh, "maxilla", spacing=2e-3)
+            pairs.append((maxilla, fem_collidable(m, m.fems[0], name="tongue")))
+        if "jaw" in names:  # free tongue surface nodes against the closed jaw (ArtiSynth: collideTongueJaw)
+            from warpskin.skinning.distance_weights import fem_surface
+
+            free = np.setdiff1d(np.unique(fem_surface(tm.tongue.hexes)), tm.fixed_nodes)
+            pts = Collidable("tongue nodes", "fem", np.zeros((0, 3), np.int32), nodes=free)
+            pairs.append((pts, world_collidable(rigid["jaw"].mesh, "jaw")))
+        solver = CoupledSolver(m, contact_pairs=pairs, margin=4e-3, **kw)
     else:
         solver = ImplicitEulerSolver(m, **kw)
-    s, c = m.state(), m.control()
+    s, c = (m.state() if initial == "rest" else tm.artisynth_state(jaw_pose)), m.control()
     if m.stiffening is not None and getattr(m.stiffening, "lag", False):
         m.stiffening.reset(np.zeros(len(m.exciter_names)))  # ArtiSynth: the probe is first applied at t1
     es = m.element_sets[0]
@@ -70,6 +86,7 @@ def replay(data, *, incomp="auto", integrator="trapezoidal", dt=0.005, t_end=1.0
     errs = np.array(errs) * 1e3
     every = max(1, int(round(0.1 / dt)))
     return dict(incomp=incomp, integrator=integrator, dt=dt, contact=contact, gravity=gravity, fidelity=fidelity, bulk=bulk,
+                initial=initial, jaw_pose=jaw_pose if initial != "rest" else None,
                 status=status, steps=len(errs), err_every_0p1s_mm=np.round(errs[every - 1::every], 2).tolist(),
                 rms_mm={str(nd): float(np.sqrt((errs[:, i] ** 2).mean())) for i, nd in enumerate(NODES)},
                 max_mm={str(nd): float(errs[:, i].max()) for i, nd in enumerate(NODES)},
@@ -84,12 +101,15 @@ if __name__ == "__main__":
     ap.add_argument("--integrator", default="trapezoidal")
     ap.add_argument("--dt", type=float, default=0.005)
     ap.add_argument("--t-end", type=float, default=1.0)
-    ap.add_argument("--contact", action="store_true")
+    ap.add_argument("--contact", nargs="?", const="maxilla", default=None,
+                    help="contact pairs: maxilla (the default of a bare --contact), jaw, or maxilla,jaw")
     ap.add_argument("--kkt-reuse", type=int, default=1)
     ap.add_argument("--gravity", type=float, default=9.8, help="m/s^2 (ArtiSynth: 9.8)")
     ap.add_argument("--fidelity", default="artisynth", help="build_tongue fidelity: artisynth | previous")
     ap.add_argument("--bulk", default=None, help="override the bulk term: element | gauss")
+    ap.add_argument("--initial", default="rest", choices=("rest", "artisynth"))
+    ap.add_argument("--jaw-pose", default="code", choices=("code", "tongue"))
     a = ap.parse_args()
     print(json.dumps(replay(a.data, incomp=a.incomp, integrator=a.integrator, dt=a.dt, t_end=a.t_end,
                             contact=a.contact, kkt_reuse=a.kkt_reuse, gravity=a.gravity, fidelity=a.fidelity,
-                            bulk=a.bulk)))
+                            bulk=a.bulk, initial=a.initial, jaw_pose=a.jaw_pose)))
