@@ -141,3 +141,94 @@ def skin_self_contacts(
             bary[k] = bb
             normal[k] = bn
             gap[k] = bg
+
+
+@wp.func
+def _edge_excluded(a0: int, a1: int, j: int, excl_start: wp.array(dtype=wp.int32), excl: wp.array(dtype=wp.int32)):
+    """Is vertex j within the rest-surface neighbourhood of vertex a0 or of vertex a1?"""
+    return _excluded(j, excl, excl_start[a0], excl_start[a0 + 1]) or _excluded(j, excl, excl_start[a1], excl_start[a1 + 1])
+
+
+@wp.kernel
+def skin_edge_edge_contacts(
+    bvh: wp.uint64,
+    points: wp.array(dtype=wp.vec3),
+    rest: wp.array(dtype=wp.vec3),
+    edges: wp.array(dtype=wp.int32, ndim=2),
+    edge_normals: wp.array(dtype=wp.vec3),
+    rest_edge_normals: wp.array(dtype=wp.vec3),
+    excl_start: wp.array(dtype=wp.int32),
+    excl: wp.array(dtype=wp.int32),
+    margin: float,
+    max_dot: float,
+    min_sin: float,
+    rest_behind: float,
+    capacity: int,
+    count: wp.array(dtype=wp.int32),
+    edge_a: wp.array(dtype=wp.int32),
+    edge_b: wp.array(dtype=wp.int32),
+):
+    """For skin edge i (vertices a0, a1): every edge j > i (b0, b1; found in the BVH of the edges'
+    boxes, queried with edge i's box grown by ``margin`` m) whose closest points to edge i lie
+    inside both edges (0 < s, t < 1 on the infinite lines: an endpoint case is a vertex–triangle or
+    vertex–edge contact) and are closer than ``margin``, that is of another part of the skin (neither
+    b0 nor b1 in the rest-surface neighbourhood of a0 or a1, ``excl``), faces edge i (the edges'
+    lumen-side normals ``edge_normals`` make a dot product < ``max_dot``), is not near-parallel to it
+    (|e_i × e_j| ≥ ``min_sin`` |e_i| |e_j|) and did not have edge i behind it at rest (the pair's
+    closest-point vector at rest, within ``rest_behind`` m, against the rest separation normal: two
+    walls of a thin septum). Stores the pairs (i, j) (as many as ``capacity``; ``count`` counts them
+    all); the geometry is recomputed in float64 on the host."""
+    i = wp.tid()
+    a0 = edges[i, 0]
+    a1 = edges[i, 1]
+    pa = points[a0]
+    d1 = points[a1] - pa
+    na = edge_normals[i]
+    ext = wp.vec3(margin, margin, margin)
+    q = wp.bvh_query_aabb(bvh, wp.min(pa, pa + d1) - ext, wp.max(pa, pa + d1) + ext)
+    j = int(0)
+    while wp.bvh_query_next(q, j):
+        if j <= i:
+            continue
+        b0 = edges[j, 0]
+        b1 = edges[j, 1]
+        if _edge_excluded(a0, a1, b0, excl_start, excl) or _edge_excluded(a0, a1, b1, excl_start, excl):
+            continue
+        nb = edge_normals[j]
+        if wp.dot(na, nb) >= max_dot:
+            continue
+        pb = points[b0]
+        d2 = points[b1] - pb
+        cr = wp.cross(d1, d2)
+        aa = wp.dot(d1, d1)
+        ee = wp.dot(d2, d2)
+        lc = wp.length(cr)
+        if lc <= min_sin * wp.sqrt(aa * ee):
+            continue
+        r = pa - pb
+        bb = wp.dot(d1, d2)
+        c = wp.dot(d1, r)
+        f = wp.dot(d2, r)
+        den = aa * ee - bb * bb
+        s = (bb * f - c * ee) / den
+        t = (aa * f - bb * c) / den
+        if s <= 0.0 or s >= 1.0 or t <= 0.0 or t >= 1.0:
+            continue
+        dv = (pa + s * d1) - (pb + t * d2)
+        if wp.length(dv) >= margin:
+            continue
+        # the rest configuration at the same s, t
+        ra = rest[a0]
+        rd1 = rest[a1] - ra
+        rb = rest[b0]
+        rd2 = rest[b1] - rb
+        rv = (ra + s * rd1) - (rb + t * rd2)
+        nr = wp.cross(rd1, rd2)
+        if wp.dot(nr, rest_edge_normals[j] - rest_edge_normals[i]) < 0.0:
+            nr = -nr
+        if wp.dot(rv, nr) < 0.0 and wp.length(rv) < rest_behind:
+            continue
+        k = wp.atomic_add(count, 0, 1)
+        if k < capacity:
+            edge_a[k] = i
+            edge_b[k] = j
