@@ -380,7 +380,8 @@ class Swallow(Scene):
             out["velopharyngeal gap min (mm)"] = round(1e3 * float(g[:, 1].min()), 3)
         if self.self_contact is not None:
             st = self.solver.self_contact_stats
-            out["skin self-contacts max rows, min gap (mm)"] = [st["max rows"], round(float(st["min gap (mm)"]), 4)]
+            out["skin self-contacts max rows (vertex–triangle, edge–edge), min gap (mm)"] = [
+                st["max rows"], st.get("max edge rows", 0), round(float(st["min gap (mm)"]), 4)]
         if self.p["contact"]:
             cs = self.contact_stats
             out["max tongue contacts"] = cs["max contacts"]

@@ -294,3 +294,50 @@ def test_crossing_crests_are_held_apart_by_edge_edge_rows(wp):
     roof = sc.edges[c["face"], 0] >= na
     assert roof.all() and (c["impulse"] > 0).sum() >= 4
     assert -(lam[:, None] * c["normal"]).sum(0)[2] == pytest.approx(weight, rel=1e-3)
+
+
+def test_an_indefinite_step_matrix_is_a_clear_error_naming_its_cause(wp):
+    """Run C's failure: a compressed FEM's tangent stiffness K is indefinite; the trapezoidal step matrix
+    A = M + θh(αM + βK) + θ²h²K stays positive definite with β = 0 but not with β K damping, and then a
+    contact's N A⁻¹ Nᵀ has a negative eigenvalue: the contact LCP must refuse (PGS would diverge to inf)
+    and say that the stiffness-proportional damping made A indefinite."""
+    from warpskin.coupling import body_collidable, fem_collidable
+    from warpskin.dynamics.materials import NeoHookeanMaterial
+    from warpskin.dynamics.meshing import box_hex_mesh
+    from warpskin.errors import SimulationError
+    from warpskin.shapes import box
+
+    def block(beta):
+        b = ModelBuilder(gravity=(0.0, 0.0, -9.81))
+        table_mesh = box((0.2, 0.2, 0.02), (0.0, 0.0, -0.02))
+        table = b.add_body(kind="fixed", position=(0.0, 0.0, -0.02), name="table")
+        X, E = box_hex_mesh((2, 2, 2), (0.04, 0.04, 0.04), origin=(-0.02, -0.02, 0.0003))
+        fem = b.add_fem(X, E, NeoHookeanMaterial(mu=2e4, kappa=2e5), density=1000.0, rayleigh=(0.0, beta), name="block")
+        model = b.finalize("cpu", scalar="float64")
+        solver = CoupledSolver(model, contact_pairs=[(fem_collidable(model, fem), body_collidable(model, table, table_mesh))],
+                               margin=1e-3, integrator="trapezoidal")
+        st = model.state()
+        st.node_q[:, 2] = 0.0003 + 0.85 * (st.node_q[:, 2] - 0.0003)  # compressed to 85 % in z: K is indefinite
+        grab = {}
+        make = solver._make_solver
+
+        def spy(A, *a):
+            grab["A"] = A
+            return make(A, *a)
+        solver._make_solver = spy
+        return model, solver, st, grab
+
+    model, solver, st, grab = block(0.0)
+    solver.step(st, st, model.control(), 0.005)  # A = M + θ²h²K is still positive definite: the step runs
+    assert np.linalg.eigvalsh(grab["A"].toarray())[0] > 0 and np.isfinite(st.node_q).all()
+    model, solver, st, grab = block(0.1)
+    with pytest.raises(SimulationError, match=r"not positive definite.*negative in .*stiffness damping θhβK") as e:
+        solver.step(st, st, model.control(), 0.005)
+    assert np.linalg.eigvalsh(grab["A"].toarray())[0] < 0  # the premise, checked independently
+    # the split of yᵀ A y is its eigenvalue: mass + θ²h²K + θhβK parts sum to the reported eigenvalue
+    import re
+
+    msg = str(e.value)
+    ev = float(re.search(r"eigenvalue (\S+) <", msg).group(1))
+    parts = [float(v) for v in re.findall(r"(-?[\d.]+(?:e[+-]?\d+)?) \(", msg.split("yᵀ A y = ")[1].split(": negative")[0])]
+    assert len(parts) == 4 and sum(parts) == pytest.approx(ev, rel=0.02)

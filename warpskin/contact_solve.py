@@ -89,6 +89,29 @@ class ContactLCP:
             return np.zeros((self.nred, 0))
         return np.stack([self._cols[int(r)] for r in rows], axis=1)
 
+    #: ``explain(row, y)`` -> text: why row ``row``'s response y = A⁻¹ N_rowᵀ (nred,) has N_row y ≤ 0 (set by the solver)
+    explain = None
+
+    def _check_definite(self, R, Y, D):
+        """The working set's D = N A⁻¹ Nᵀ must be positive semi-definite (A positive definite on the free
+        dofs); else the LCP has no meaning and projected Gauss–Seidel diverges: raise, saying along which
+        rows and why (``explain``)."""
+        from .errors import SimulationError
+
+        if not len(R):
+            return
+        Ds = 0.5 * (D + D.T)
+        w, Z = np.linalg.eigh(Ds) if np.isfinite(Ds).all() else (np.array([-np.inf]), np.eye(len(R))[:, :1])
+        scale = max(float(np.abs(w).max()) if np.isfinite(w).all() else 0.0, 1e-300)
+        if w[0] >= -1e-9 * scale:
+            return
+        z = Z[:, 0]
+        i = int(np.argmax(np.abs(z)))
+        why = self.explain(int(R[i]), Y @ z) if self.explain is not None else ""
+        raise SimulationError(f"contact rows: N A⁻¹ Nᵀ has an eigenvalue {w[0]:.4g} < 0 (largest on row {int(R[i])}; "
+                              f"its diagonal there {np.diag(D)[i]:.4g}), so the step's matrix A is not positive "
+                              f"definite and the contact problem has no solution{why}")
+
     def solve(self, u0, warm=None, seed=None):
         """(u (nred,), λ (rows,) impulses N·s) for the unconstrained step velocity ``u0``.
 
@@ -110,6 +133,7 @@ class ContactLCP:
             R = self._rows_of(C)
             Y = self.responses(R)
             D = np.asarray(self.Nred[R] @ Y)
+            self._check_definite(R, Y, D)
             nof = np.full(len(R), -1, np.int32)
             if self.mu > 0:
                 nc = len(C)

@@ -506,6 +506,7 @@ class CoupledSolver(ImplicitEulerSolver):
             b = np.concatenate([b, np.zeros(2 * k)])
         lcp = ContactLCP(base, Nred, c0, b, self.nred, k, mu=self.friction, iterations=self.pgs_iterations,
                          tol=self.pgs_tol, active_set=self.contact_active_set)
+        lcp.explain = self._explain_indefinite
 
         def solve(rr):
             u0 = base(rr)
@@ -525,6 +526,34 @@ class CoupledSolver(ImplicitEulerSolver):
         # the contact system, for linearisations about this step's contact set (TrackingController)
         solve.contact = lcp
         return solve
+
+    def _explain_indefinite(self, row, y):
+        """Why the response y = A⁻¹ Nᵀ z (nred,) of a combination z of contact rows (largest on ``row``) has
+        zᵀ N y < 0: the contact, yᵀ A y (= zᵀ N y) split into the step matrix's parts
+        (ImplicitEulerSolver._matrix_parts) and the node where y is largest."""
+        c = self._contacts
+        ip = int(c["pair"][row % len(c["pair"])])
+        who = (f"{self.contact_pairs[ip][0].name} → {self.contact_pairs[ip][1].name}" if ip < len(self.contact_pairs)
+               else "skin self-contact")
+        parts = getattr(self, "_matrix_parts", None)
+        yf = self._P @ y
+        txt = f" (contact {who}, vertex/edge {int(c['vertex'][row % len(c['pair'])])})"
+        if parts:
+            q = {name: float(yf @ (sp.csr_matrix((v, self._A_indices, self._A_indptr), shape=(self.ndof, self.ndof)) @ yf))
+                 for name, v in parts.items()}
+            txt += "; along y = A⁻¹ Nᵀ, yᵀ A y = " + ", ".join(f"{v:.3g} ({k})" for k, v in q.items())
+            neg = [k for k, v in q.items() if v < 0]
+            if neg:
+                txt += f": negative in {' and '.join(neg)}, an indefinite tangent stiffness K"
+                if "stiffness damping θhβK" in neg:
+                    txt += " amplified by the stiffness-proportional damping β K"
+        if self.n3:
+            node = int(np.argmax(np.linalg.norm(yf[: self.n3].reshape(-1, 3), axis=1)))
+            txt += f"; y is largest at node {node}{self._element_of(node)}"
+            jm = [float(es.jmin.numpy().min()) for es in self.model.element_sets if hasattr(es, "jmin")]
+            if jm:
+                txt += f"; smallest det F of any element {min(jm):.3g}"
+        return txt
 
     def step(self, state_in, state_out, control, dt):
         before = self._pair_points(state_in) if self.contact_pairs else None

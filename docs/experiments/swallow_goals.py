@@ -90,8 +90,13 @@ def run(args):
             sc.record(rec, sc.time)
             frame(sc.time)
             save()
-        print(f"t={sc.time:.3f} outside={n_out}/{len(x)} centroid=({1e3 * x[:, 0].mean():.1f}, {1e3 * x[:, 2].mean():.1f}) mm "
-              f"wall {time.time() - t0:.0f} s", flush=True)
+        rows = ""
+        if sc.self_contact is not None:  # this step's self-contact rows (vertex–triangle, edge–edge), the LCP's working set
+            name = sc.self_contact.name
+            rows = (f" self rows {sc.solver.last_self_contacts[name]} vt + {sc.solver.last_edge_contacts[name]} ee,"
+                    f" working set {getattr(sc.solver, 'last_contact_rows', 0)}")
+        print(f"t={sc.time:.3f} outside={n_out}/{len(x)} centroid=({1e3 * x[:, 0].mean():.1f}, {1e3 * x[:, 2].mean():.1f}) mm"
+              f"{rows} wall {time.time() - t0:.0f} s", flush=True)
     save()
     print(json.dumps(sc.summary(), default=str, indent=1))
 

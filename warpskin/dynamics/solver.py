@@ -367,6 +367,15 @@ class ImplicitEulerSolver(AssemblyMixin, AttachmentMixin, ForcesMixin, JointsMix
         Dd = T @ dv  # C per CSR entry
         data = Kd + th * h * Dd + T_mb @ mb
         A = sp.csr_matrix((data, self._A_indices, self._A_indptr), shape=(self.ndof, self.ndof))
+        # the matrix's parts per CSR entry of A (for messages on an indefinite step matrix): mass, θ² h² K,
+        # θ h β K (the FEM's stiffness-proportional damping) and the rest of θ h C
+        dv_beta = np.zeros(len(dv))
+        for tag, a, b in self._groups:
+            if tag != "mass" and tag[0] in ("fem", "fibre"):
+                dv_beta[a:b] = dv[a:b]
+        Db = T @ dv_beta
+        self._matrix_parts = {"mass": T_mb @ mb, "stiffness θ²h²K": Kd, "stiffness damping θhβK": th * h * Db,
+                              "other damping": th * h * (Dd - Db)}
         cache = self._step_cache
         if first:
             cache["f0"] = fb.copy()

@@ -329,8 +329,8 @@ class TrackingController:
         why = ""
         if contact is not None and np.diag(contact["D"]).size and np.diag(contact["D"]).min() < 0:
             dD = np.diag(contact["D"])
-            why = (f": the step's system is not positive definite (contact row {int(np.argmin(dD))} has "
-                   f"N A⁻¹ Nᵀ = {dD.min():.3g} < 0; an element near inversion?)")
+            why = (f": the step's matrix is not positive definite (working-set contact {int(np.argmin(dD))} has "
+                   f"N A⁻¹ Nᵀ = {dD.min():.3g} < 0)")
         raise SimulationError(f"tracking: step {step}: the step's response is not finite{why}")
 
     def _contact_active_set(self, solver, solve, contact, J, P, ub, rr_of, Ured, H_free, v_prev, v_star, a_prev,
