@@ -321,6 +321,6 @@ def test_swallow_with_skin_self_contact_wires_its_rows_into_the_tongue_step(wp, 
         sc.time = k * sc.dt
     sc.record(Recorder(), sc.time)
     s = sc.summary()
-    rows, gap = s["skin self-contacts max rows, min gap (mm)"]
-    assert rows > 0 and gap > -1.0
+    rows, edge_rows, gap = s["skin self-contacts max rows (vertex–triangle, edge–edge), min gap (mm)"]
+    assert rows > 0 and edge_rows > 0 and gap > -1.0
     assert s["skin self-crossings max over frames (whole, under the palate)"][1] == 0

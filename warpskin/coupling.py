@@ -527,14 +527,18 @@ class CoupledSolver(ImplicitEulerSolver):
         solve.contact = lcp
         return solve
 
+    def _contact_name(self, ip):
+        """A contact pair index's name, for messages."""
+        if ip < len(self.contact_pairs):
+            return f"{self.contact_pairs[ip][0].name} → {self.contact_pairs[ip][1].name}"
+        return f"pair {ip}"
+
     def _explain_indefinite(self, row, y):
         """Why the response y = A⁻¹ Nᵀ z (nred,) of a combination z of contact rows (largest on ``row``) has
         zᵀ N y < 0: the contact, yᵀ A y (= zᵀ N y) split into the step matrix's parts
         (ImplicitEulerSolver._matrix_parts) and the node where y is largest."""
         c = self._contacts
-        ip = int(c["pair"][row % len(c["pair"])])
-        who = (f"{self.contact_pairs[ip][0].name} → {self.contact_pairs[ip][1].name}" if ip < len(self.contact_pairs)
-               else "skin self-contact")
+        who = self._contact_name(int(c["pair"][row % len(c["pair"])]))
         parts = getattr(self, "_matrix_parts", None)
         yf = self._P @ y
         txt = f" (contact {who}, vertex/edge {int(c['vertex'][row % len(c['pair'])])})"

@@ -325,6 +325,13 @@ class SelfContactSolver(CoupledSolver):
             self._N = sp.vstack(rows).tocsr()
         return out
 
+    def _contact_name(self, ip):
+        k = ip - len(self.contact_pairs)
+        ns = len(self.self_contacts)
+        if 0 <= k < 2 * ns:
+            return f"{self.self_contacts[k % ns].name} ({'vertex–triangle' if k < ns else 'edge–edge'})"
+        return super()._contact_name(ip)
+
     def _make_solver(self, Ared, Gred, G, ub):
         N = self._N
         if self.self_contacts and N is not None and N.shape[0]:
