@@ -59,7 +59,10 @@ class ContactLCP:
     full LCP's: the rows left out have λ = 0 and w ≥ 0). The
     full LCP (``active_set=False``) computes a response column for every candidate contact, which on
     the swallow's ~2000 candidates is thousands of solves a step. ``Y``/``D``/``set`` hold the last
-    working set's responses (nred, |set|), Schur complement and row indices (sorted)."""
+    working set's responses (nred, |set|), Schur complement and row indices (sorted). Each round
+    checks that the working set's D is positive semi-definite (A positive definite along the rows'
+    responses; else the LCP has no solution and PGS diverges) and raises a SimulationError saying
+    why (``explain``, set by the solver) when it is not."""
 
     def __init__(self, base, Nred, c0, b, nred, k, *, mu=0.0, iterations=500, tol=1e-10, active_set=True):
         self.base, self.Nred, self.c0, self.b, self.nred, self.k = base, Nred.tocsr(), c0, b, nred, k
