@@ -27,8 +27,8 @@ pushed by the FEM tongue under ArtiSynth's recorded swallow excitations.
   centreline point 5 where the tract turns down into the pharynx), one spacing from every wall,
   filled from the front; if less fits, all that fits (the summary says how much).
 * ``self_contact`` (m, default 0: off): the lumen's own triangles are kept from folding through each
-  other by skin self-contact (:class:`warpskin.skin_contact.SkinSelfContact`, rows N G u ≥ b on the
-  masters in the same implicit step) within this distance.
+  other by skin self-contact (:class:`warpskin.skin_contact.SkinSelfContact`: vertex–triangle and
+  edge–edge rows N G u ≥ b on the masters in the same implicit step) within this distance.
 * Every recorded frame: the velar port's area (:class:`warpskin.airway_port.VelarPort`), the skin's
   self-crossings (whole, under the palate) and the particles outside the lumen (winding number), in
   the summary (maxima over frames) and the USD.
