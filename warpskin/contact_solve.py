@@ -5,6 +5,7 @@ and the contact arrays."""
 from __future__ import annotations
 
 import numpy as np
+import scipy.sparse as sp
 
 
 def _tangents(n):
@@ -189,3 +190,30 @@ def _empty_contacts():
     return out
 
 
+def explain_indefinite(solver, row, y):
+    """For a :class:`~warpskin.coupling.CoupledSolver`'s step: why the response y = A⁻¹ Nᵀ z (nred,)
+    of a combination z of contact rows (largest on ``row``) has zᵀ N y < 0: the contact, yᵀ A y
+    (= zᵀ N y) split into the step matrix's parts (ImplicitEulerSolver._matrix_parts: mass,
+    θ²h²K, θhβK, other damping) and the node where y is largest."""
+    c = solver._contacts
+    who = solver._contact_name(int(c["pair"][row % len(c["pair"])]))
+    parts = getattr(solver, "_matrix_parts", None)
+    yf = solver._P @ y
+    txt = f" (contact {who}, vertex/edge {int(c['vertex'][row % len(c['pair'])])})"
+    if parts:
+        shape = (solver.ndof, solver.ndof)
+        q = {name: float(yf @ (sp.csr_matrix((v, solver._A_indices, solver._A_indptr), shape=shape) @ yf))
+             for name, v in parts.items()}
+        txt += "; along y = A⁻¹ Nᵀ, yᵀ A y = " + ", ".join(f"{v:.3g} ({k})" for k, v in q.items())
+        neg = [k for k, v in q.items() if v < 0]
+        if neg:
+            txt += f": negative in {' and '.join(neg)}, an indefinite tangent stiffness K"
+            if "stiffness damping θhβK" in neg:
+                txt += " amplified by the stiffness-proportional damping β K"
+    if solver.n3:
+        node = int(np.argmax(np.linalg.norm(yf[: solver.n3].reshape(-1, 3), axis=1)))
+        txt += f"; y is largest at node {node}{solver._element_of(node)}"
+        jm = [float(es.jmin.numpy().min()) for es in solver.model.element_sets if hasattr(es, "jmin")]
+        if jm:
+            txt += f"; smallest det F of any element {min(jm):.3g}"
+    return txt

@@ -34,7 +34,8 @@ from .skinning import FemMaster, Skin, SkinMarkers, compute_skin_weights
 # stay importable from here
 from .collidables import (COLLIDABLE_KINDS, Collidable, _fem_elements, body_collidable,  # noqa: E402,F401
                           fem_collidable, skin_collidable, world_collidable)
-from .contact_solve import _CONTACT_FIELDS, ContactLCP, _contact_responses, _empty_contacts, _pgs, _tangents  # noqa: E402,F401
+from .contact_solve import (_CONTACT_FIELDS, ContactLCP, _contact_responses, _empty_contacts, _pgs,  # noqa: E402,F401
+                            _tangents, explain_indefinite)
 from .skin_fluid import SkinFluid  # noqa: E402,F401
 
 
@@ -534,30 +535,7 @@ class CoupledSolver(ImplicitEulerSolver):
         return f"pair {ip}"
 
     def _explain_indefinite(self, row, y):
-        """Why the response y = A⁻¹ Nᵀ z (nred,) of a combination z of contact rows (largest on ``row``) has
-        zᵀ N y < 0: the contact, yᵀ A y (= zᵀ N y) split into the step matrix's parts
-        (ImplicitEulerSolver._matrix_parts) and the node where y is largest."""
-        c = self._contacts
-        who = self._contact_name(int(c["pair"][row % len(c["pair"])]))
-        parts = getattr(self, "_matrix_parts", None)
-        yf = self._P @ y
-        txt = f" (contact {who}, vertex/edge {int(c['vertex'][row % len(c['pair'])])})"
-        if parts:
-            q = {name: float(yf @ (sp.csr_matrix((v, self._A_indices, self._A_indptr), shape=(self.ndof, self.ndof)) @ yf))
-                 for name, v in parts.items()}
-            txt += "; along y = A⁻¹ Nᵀ, yᵀ A y = " + ", ".join(f"{v:.3g} ({k})" for k, v in q.items())
-            neg = [k for k, v in q.items() if v < 0]
-            if neg:
-                txt += f": negative in {' and '.join(neg)}, an indefinite tangent stiffness K"
-                if "stiffness damping θhβK" in neg:
-                    txt += " amplified by the stiffness-proportional damping β K"
-        if self.n3:
-            node = int(np.argmax(np.linalg.norm(yf[: self.n3].reshape(-1, 3), axis=1)))
-            txt += f"; y is largest at node {node}{self._element_of(node)}"
-            jm = [float(es.jmin.numpy().min()) for es in self.model.element_sets if hasattr(es, "jmin")]
-            if jm:
-                txt += f"; smallest det F of any element {min(jm):.3g}"
-        return txt
+        return explain_indefinite(self, row, y)
 
     def step(self, state_in, state_out, control, dt):
         before = self._pair_points(state_in) if self.contact_pairs else None
