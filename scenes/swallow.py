@@ -27,8 +27,8 @@ pushed by the FEM tongue under ArtiSynth's recorded swallow excitations.
   centreline point 5 where the tract turns down into the pharynx), one spacing from every wall,
   filled from the front; if less fits, all that fits (the summary says how much).
 * ``self_contact`` (m, default 0: off): the lumen's own triangles are kept from folding through each
-  other by skin self-contact (:class:`warpskin.skin_contact.SkinSelfContact`, rows N G u ≥ b on the
-  masters in the same implicit step) within this distance.
+  other by skin self-contact (:class:`warpskin.skin_contact.SkinSelfContact`: vertex–triangle and
+  edge–edge rows N G u ≥ b on the masters in the same implicit step) within this distance.
 * Every recorded frame: the velar port's area (:class:`warpskin.airway_port.VelarPort`), the skin's
   self-crossings (whole, under the palate) and the particles outside the lumen (winding number), in
   the summary (maxima over frames) and the USD.
@@ -380,7 +380,8 @@ class Swallow(Scene):
             out["velopharyngeal gap min (mm)"] = round(1e3 * float(g[:, 1].min()), 3)
         if self.self_contact is not None:
             st = self.solver.self_contact_stats
-            out["skin self-contacts max rows, min gap (mm)"] = [st["max rows"], round(float(st["min gap (mm)"]), 4)]
+            out["skin self-contacts max rows (vertex–triangle, edge–edge), min gap (mm)"] = [
+                st["max rows"], st.get("max edge rows", 0), round(float(st["min gap (mm)"]), 4)]
         if self.p["contact"]:
             cs = self.contact_stats
             out["max tongue contacts"] = cs["max contacts"]

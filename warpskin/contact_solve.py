@@ -5,6 +5,7 @@ and the contact arrays."""
 from __future__ import annotations
 
 import numpy as np
+import scipy.sparse as sp
 
 
 def _tangents(n):
@@ -59,7 +60,10 @@ class ContactLCP:
     full LCP's: the rows left out have λ = 0 and w ≥ 0). The
     full LCP (``active_set=False``) computes a response column for every candidate contact, which on
     the swallow's ~2000 candidates is thousands of solves a step. ``Y``/``D``/``set`` hold the last
-    working set's responses (nred, |set|), Schur complement and row indices (sorted)."""
+    working set's responses (nred, |set|), Schur complement and row indices (sorted). Each round
+    checks that the working set's D is positive semi-definite (A positive definite along the rows'
+    responses; else the LCP has no solution and PGS diverges) and raises a SimulationError saying
+    why (``explain``, set by the solver) when it is not."""
 
     def __init__(self, base, Nred, c0, b, nred, k, *, mu=0.0, iterations=500, tol=1e-10, active_set=True):
         self.base, self.Nred, self.c0, self.b, self.nred, self.k = base, Nred.tocsr(), c0, b, nred, k
@@ -89,6 +93,29 @@ class ContactLCP:
             return np.zeros((self.nred, 0))
         return np.stack([self._cols[int(r)] for r in rows], axis=1)
 
+    #: ``explain(row, y)`` -> text: why row ``row``'s response y = A⁻¹ N_rowᵀ (nred,) has N_row y ≤ 0 (set by the solver)
+    explain = None
+
+    def _check_definite(self, R, Y, D):
+        """The working set's D = N A⁻¹ Nᵀ must be positive semi-definite (A positive definite on the free
+        dofs); else the LCP has no meaning and projected Gauss–Seidel diverges: raise, saying along which
+        rows and why (``explain``)."""
+        from .errors import SimulationError
+
+        if not len(R):
+            return
+        Ds = 0.5 * (D + D.T)
+        w, Z = np.linalg.eigh(Ds) if np.isfinite(Ds).all() else (np.array([-np.inf]), np.eye(len(R))[:, :1])
+        scale = max(float(np.abs(w).max()) if np.isfinite(w).all() else 0.0, 1e-300)
+        if w[0] >= -1e-9 * scale:
+            return
+        z = Z[:, 0]
+        i = int(np.argmax(np.abs(z)))
+        why = self.explain(int(R[i]), Y @ z) if self.explain is not None else ""
+        raise SimulationError(f"contact rows: N A⁻¹ Nᵀ has an eigenvalue {w[0]:.4g} < 0 (largest on row {int(R[i])}; "
+                              f"its diagonal there {np.diag(D)[i]:.4g}), so the step's matrix A is not positive "
+                              f"definite and the contact problem has no solution{why}")
+
     def solve(self, u0, warm=None, seed=None):
         """(u (nred,), λ (rows,) impulses N·s) for the unconstrained step velocity ``u0``.
 
@@ -110,6 +137,7 @@ class ContactLCP:
             R = self._rows_of(C)
             Y = self.responses(R)
             D = np.asarray(self.Nred[R] @ Y)
+            self._check_definite(R, Y, D)
             nof = np.full(len(R), -1, np.int32)
             if self.mu > 0:
                 nc = len(C)
@@ -162,3 +190,30 @@ def _empty_contacts():
     return out
 
 
+def explain_indefinite(solver, row, y):
+    """For a :class:`~warpskin.coupling.CoupledSolver`'s step: why the response y = A⁻¹ Nᵀ z (nred,)
+    of a combination z of contact rows (largest on ``row``) has zᵀ N y < 0: the contact, yᵀ A y
+    (= zᵀ N y) split into the step matrix's parts (ImplicitEulerSolver._matrix_parts: mass,
+    θ²h²K, θhβK, other damping) and the node where y is largest."""
+    c = solver._contacts
+    who = solver._contact_name(int(c["pair"][row % len(c["pair"])]))
+    parts = getattr(solver, "_matrix_parts", None)
+    yf = solver._P @ y
+    txt = f" (contact {who}, vertex/edge {int(c['vertex'][row % len(c['pair'])])})"
+    if parts:
+        shape = (solver.ndof, solver.ndof)
+        q = {name: float(yf @ (sp.csr_matrix((v, solver._A_indices, solver._A_indptr), shape=shape) @ yf))
+             for name, v in parts.items()}
+        txt += "; along y = A⁻¹ Nᵀ, yᵀ A y = " + ", ".join(f"{v:.3g} ({k})" for k, v in q.items())
+        neg = [k for k, v in q.items() if v < 0]
+        if neg:
+            txt += f": negative in {' and '.join(neg)}, an indefinite tangent stiffness K"
+            if "stiffness damping θhβK" in neg:
+                txt += " amplified by the stiffness-proportional damping β K"
+    if solver.n3:
+        node = int(np.argmax(np.linalg.norm(yf[: solver.n3].reshape(-1, 3), axis=1)))
+        txt += f"; y is largest at node {node}{solver._element_of(node)}"
+        jm = [float(es.jmin.numpy().min()) for es in solver.model.element_sets if hasattr(es, "jmin")]
+        if jm:
+            txt += f"; smallest det F of any element {min(jm):.3g}"
+    return txt

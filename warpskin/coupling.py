@@ -34,7 +34,8 @@ from .skinning import FemMaster, Skin, SkinMarkers, compute_skin_weights
 # stay importable from here
 from .collidables import (COLLIDABLE_KINDS, Collidable, _fem_elements, body_collidable,  # noqa: E402,F401
                           fem_collidable, skin_collidable, world_collidable)
-from .contact_solve import _CONTACT_FIELDS, ContactLCP, _contact_responses, _empty_contacts, _pgs, _tangents  # noqa: E402,F401
+from .contact_solve import (_CONTACT_FIELDS, ContactLCP, _contact_responses, _empty_contacts, _pgs,  # noqa: E402,F401
+                            _tangents, explain_indefinite)
 from .skin_fluid import SkinFluid  # noqa: E402,F401
 
 
@@ -506,6 +507,7 @@ class CoupledSolver(ImplicitEulerSolver):
             b = np.concatenate([b, np.zeros(2 * k)])
         lcp = ContactLCP(base, Nred, c0, b, self.nred, k, mu=self.friction, iterations=self.pgs_iterations,
                          tol=self.pgs_tol, active_set=self.contact_active_set)
+        lcp.explain = self._explain_indefinite
 
         def solve(rr):
             u0 = base(rr)
@@ -525,6 +527,15 @@ class CoupledSolver(ImplicitEulerSolver):
         # the contact system, for linearisations about this step's contact set (TrackingController)
         solve.contact = lcp
         return solve
+
+    def _contact_name(self, ip):
+        """A contact pair index's name, for messages."""
+        if ip < len(self.contact_pairs):
+            return f"{self.contact_pairs[ip][0].name} → {self.contact_pairs[ip][1].name}"
+        return f"pair {ip}"
+
+    def _explain_indefinite(self, row, y):
+        return explain_indefinite(self, row, y)
 
     def step(self, state_in, state_out, control, dt):
         before = self._pair_points(state_in) if self.contact_pairs else None
