@@ -97,6 +97,8 @@ class Swallow(Scene):
         "excitations": Param("inverse", choices=("inverse", "probe"),
                              help="inverse: track the target probe (the paper's method); probe: replay computedExcitations"),
         **TRACKING_PARAMS,
+        "start": Param("artisynth", choices=("artisynth", "rest"),
+                       help="the tongue at t = 0: ArtiSynth's (jaw and hyoid nodes where its attachments put them) or all at rest"),
         "palate": Param("kinematic", choices=("kinematic", "off"),
                         help="the soft palate as a kinematic skin master (AirwaySkinDemo), or left out"),
         "palate_curve": Param("", help="ArtiSynth probe file of the soft palate's blend b(t) (default: the demo's 1, 0, 1)"),
@@ -187,7 +189,7 @@ class Swallow(Scene):
         skins = list(ua.skins.values())
         self.skins = ua.skins
         keep_out = "epiglottis" in self.skins
-        self.state = ua.state()
+        self.state = ua.state(start=p["start"])
         # the wall and the bolus start from the skin at t = 0 (the palate starts down)
         box = TriMesh(self.state.skin_points["lumen"], lumen.container.faces, name="airway lumen")
         epi = TriMesh(self.state.skin_points["epiglottis"], lumen.epiglottis.faces, name="epiglottis") if keep_out else None
@@ -353,6 +355,7 @@ class Swallow(Scene):
             "weight smoothing (mm)": 1e3 * self.upper.smoothing,
             "tongue refactor_every": self.refactor_every,
             "tongue integrator": self.solver.integrator,
+            "tongue start": self.p["start"],
         }
         if self.tracker is not None:
             out.update(tracking_summary(self.tracker, self.p["excitations_out"]))

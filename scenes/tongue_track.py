@@ -113,6 +113,8 @@ class TongueTrack(Scene):
     params = {
         "data": Param("", help="airway data folder (default: $WARPSKIN_AIRWAY_DATA or ../shared/data/artisynth-airway)"),
         "gravity": Param(True, help="gravity on the tongue (-z, 9.8 m/s^2, ArtiSynth's)"),
+        "start": Param("artisynth", choices=("artisynth", "rest"),
+                       help="the tongue at t = 0: ArtiSynth's (jaw and hyoid nodes where its attachments put them) or all at rest"),
         "contact": Param(True, help="tongue-maxilla contact, solved with the step"),
         "contact_margin": Param(4.0e-3, unit="m", help="contact detection distance"),
         "contact_spacing": Param(2.0e-3, unit="m", help="largest spacing of the maxilla's contact points"),
@@ -146,7 +148,7 @@ class TongueTrack(Scene):
         self.solver = CoupledSolver(self.model, contact_pairs=pairs, margin=float(p["contact_margin"]),
                                     integrator=TONGUE_INTEGRATOR)
         self.tracker = make_tongue_tracker(self.solver, self.data, p)
-        self.state = self.model.state()
+        self.state = tm.artisynth_state() if p["start"] == "artisynth" else self.model.state()
         self.control = self.model.control()
 
     def setup(self, recorder):
@@ -167,6 +169,7 @@ class TongueTrack(Scene):
     def summary(self):
         out = tracking_summary(self.tracker, self.p["excitations_out"])
         out["contact"] = bool(self.p["contact"])
+        out["start"] = self.p["start"]
         return out
 
 

@@ -409,3 +409,20 @@ def test_tongue_track_chase_form_is_checked(wp, airway_data):
 
     with pytest.raises(InputError, match="chase"):
         run_scene("tongue-track", duration=0.005, params={"data": str(airway_data), "chase": "pd"})
+
+
+def test_tongue_track_starts_as_artisynth_does(wp, airway_data):
+    """start=artisynth (the default): the jaw-attached nodes where ArtiSynth's attachments put them
+    (0.74 mm off rest, the hyoid nodes ≤ 0.24 mm), every other node at rest; start=rest: all at rest."""
+    from warpskin.scenes.tongue_track import SCENE
+
+    sa, sr = SCENE(data=str(airway_data)), SCENE(data=str(airway_data), start="rest")
+    rest = sr.model.node_rest
+    np.testing.assert_array_equal(sr.state.node_q, rest)
+    d = np.linalg.norm(sa.state.node_q - rest, axis=1)
+    moved = np.flatnonzero(d > 1e-9)
+    assert len(moved) == 59 + 56  # the jaw- and hyoid-attached nodes (data README § 4.4)
+    assert 0.7e-3 < d.max() < 0.8e-3
+    assert sa.summary()["start"] == "artisynth"
+    with pytest.raises(InputError, match="start"):
+        SCENE(data=str(airway_data), start="posture")

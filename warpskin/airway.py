@@ -162,10 +162,23 @@ class UpperAirway:
         """(4433, 3) m soft-palate node positions at time t (s)."""
         return self.palate.blend(self.blend.at(t))
 
-    def state(self):
+    def state(self, start: str = "rest"):
         """The model's initial state: the palate at its t = 0 blend (the demo's probe starts at b = 1,
-        down, while the rest is up), the skins' points filled in."""
+        down, while the rest is up), the skins' points filled in. ``start``: "rest" (every tongue node at
+        the rest posture) or "artisynth" (ArtiSynth's t = 0: the jaw- and hyoid-attached tongue nodes where
+        its attachments put them, 0.74 / ≤ 0.24 mm off rest; :func:`~warpskin.dynamics.tongue.artisynth_initial_positions`)."""
+        from .errors import InputError
+
+        if start not in ("rest", "artisynth"):
+            raise InputError(f"UpperAirway.state: start must be 'rest' or 'artisynth', got {start!r}")
         st = self.model.state()
+        if start == "artisynth":
+            from .dynamics.tongue import artisynth_initial_positions
+
+            if self.tongue.jaw_on_body:
+                raise InputError("UpperAirway.state: start='artisynth' needs the fixed-jaw tongue (jaw_body=None)")
+            n = len(self.tongue.tongue.rest_points)
+            st.node_q[:n] = artisynth_initial_positions(self.tongue.tongue)
         if self.palate is not None:
             st.node_q[self.palate_nodes] = self.palate_positions(0.0)
         st.skin_points = {n: s.positions(st.node_q, st.body_q) for n, s in self.skins.items()}
