@@ -237,14 +237,19 @@ def _make_element_kernels(S, nn, nq):
                 D20 = dstress(F, R, wp.outer(e2, e0), kind, p0, p1, p2, p3, p4, p5)
                 D21 = dstress(F, R, wp.outer(e2, e1), kind, p0, p1, p2, p3, p4, p5)
                 D22 = dstress(F, R, wp.outer(e2, e2), kind, p0, p1, p2, p3, p4, p5)
+                # the tangent of a hyperelastic stress has major symmetry, ∂P_ij/∂F_kL = ∂P_kL/∂F_ij, so
+                # K_ba = K_abᵀ: the blocks a ≤ b are computed and each also gives its transpose
                 for b in range(nn):
                     gb = w * grad[g0 + b]
                     dP0 = gb[0] * D00 + gb[1] * D01 + gb[2] * D02
                     dP1 = gb[0] * D10 + gb[1] * D11 + gb[2] * D12
                     dP2 = gb[0] * D20 + gb[1] * D21 + gb[2] * D22
-                    for a in range(nn):
+                    for a in range(b + 1):
                         ga = grad[g0 + a]
-                        k_elem[(e * nn + a) * nn + b] += wp.matrix_from_cols(dP0 * ga, dP1 * ga, dP2 * ga)
+                        blk = wp.matrix_from_cols(dP0 * ga, dP1 * ga, dP2 * ga)
+                        k_elem[(e * nn + a) * nn + b] += blk
+                        if a != b:
+                            k_elem[(e * nn + b) * nn + a] += wp.transpose(blk)
         jmin[e] = jm
 
     @wp.kernel

@@ -8,8 +8,8 @@ Rows:
   assembly (CPU), and Warp PCG with device assembly (element kernels → CSR scatter → PCG all on the device);
 * ``tongue-size``: a 990-node, 720-hex Mooney–Rivlin block (h = 10 ms; the ArtiSynth tongue is 946 nodes,
   740 hexes), full Newton step and frozen factorisation (refactor every 20 steps), against real time;
-* ``tongue-step[-contact]-{reference,fast}``: the ArtiSynth tongue itself (hard incompressibility, trapezoidal,
-  5 ms, its swallow's excitations), without and with the maxilla contact: the default solver next to the
+* ``tongue-step[-contact]-{reference,fast,reuse}``: the ArtiSynth tongue itself (hard incompressibility, trapezoidal,
+  5 ms, its swallow's excitations), without and with the maxilla contact: the default solver and kkt_reuse next to the
   SciPy SuperLU reference in the same process, with the answer check (:mod:`._fem_tongue`; skipped without
   the airway data).
 """

@@ -85,6 +85,13 @@ class _CheckedPardiso:
         self.ldl, self.K = cache.factor(K)
         cache.owner = self
 
+    def raw_solve(self, b):
+        """K⁻¹ b from the factorisation alone (no residual check): a preconditioner."""
+        if getattr(self.cache, "owner", None) is not self:
+            self.ldl, self.K = self.cache.factor(self.K)
+            self.cache.owner = self
+        return self.ldl.solve(b)
+
     def solve(self, b):
         if getattr(self.cache, "owner", None) is not self:
             self.ldl, self.K = self.cache.factor(self.K)
@@ -116,7 +123,10 @@ class LinearSolveMixin:
             return None  # joints only: exact, as before
         nc = Gred.shape[0]
         dA = np.abs(Ared.diagonal()).mean() if Ared.shape[0] else 1.0
-        g2 = np.asarray(Gred.multiply(Gred).sum(axis=1)).ravel()
+        if sp.isspmatrix_csr(Gred):  # ‖row‖² straight from the CSR arrays (no product matrix)
+            g2 = np.bincount(np.repeat(np.arange(nc), np.diff(Gred.indptr)), weights=Gred.data ** 2, minlength=nc)
+        else:
+            g2 = np.asarray(Gred.multiply(Gred).sum(axis=1)).ravel()
         g2 = g2[g2 > 0].mean() if np.any(g2 > 0) else 1.0
         return sp.diags(np.full(nc, -self.kkt_regularisation * g2 / dA))
 
@@ -129,7 +139,12 @@ class LinearSolveMixin:
     #: reuse a KKT factorisation for up to this many steps as the preconditioner of GMRES on the current
     #: system (exact to ``kkt_rtol``; refactorised when GMRES stalls); 1 refactorises every solve
     kkt_reuse = 1
+    #: relative true residual ‖b − K x‖/‖b‖ of the reused-factorisation GMRES solves
     kkt_rtol = 1e-9
+    #: a GMRES solve needing more iterations than this marks the factorisation for refactorisation next step
+    kkt_refactor_iterations = 8
+    #: GMRES gives up after this many iterations (the step then refactorises and solves directly)
+    kkt_max_iterations = 30
     #: linear_solver="minres": restarts from the last iterate when float32 rounding left the true residual
     #: above 10 × cg_rtol (warpskin/dynamics/minres.py)
     minres_restarts = 2
@@ -208,60 +223,60 @@ class LinearSolveMixin:
 
     def _kkt_solver(self, K, nc):
         """b ↦ K⁻¹ b for this step's KKT matrix: a fresh factorisation (refined), or, with kkt_reuse > 1,
-        GMRES on K preconditioned by a recent factorisation (``last_kkt_gmres_iterations``)."""
+        GMRES (:func:`~warpskin.dynamics.krylov.fgmres`) on K preconditioned by the factorisation of an
+        earlier step's K, to the true relative residual ``kkt_rtol``. Refactorised (this step's K) when the
+        factorisation is ``kkt_reuse`` steps old, when the last solve needed more than
+        ``kkt_refactor_iterations`` (then at the next step), or at once when GMRES does not reach
+        ``kkt_rtol`` within ``kkt_max_iterations``. Counters: ``last_kkt_gmres_iterations``,
+        ``kkt_gmres_iterations`` (sum), ``kkt_gmres_solves``, ``kkt_factorisations``."""
+        from .krylov import fgmres
+
         step = getattr(self, "_current_step", 0)
         cache = getattr(self, "_kkt_cache", None)
         reuse = self.kkt_reuse > 1 and cache is not None and cache["shape"] == K.shape and \
-            step - cache["step"] < self.kkt_reuse
-        if not reuse:
-            lu, refine = self._factor_kkt(K, nc)
-            self._kkt_cache = cache = dict(lu=lu, refine=refine, shape=K.shape, step=step, K=K)
-            self.kkt_factorisations = getattr(self, "kkt_factorisations", 0) + 1
+            step - cache["step"] < self.kkt_reuse and not cache.get("stale", False)
+        st = {"K": K}  # this step's own factorisation, once made
 
-        def direct(b, lu=cache["lu"], refine=cache["refine"]):
+        def refactor():
+            lu, refine = self._factor_kkt(K, nc)
+            self._kkt_cache = dict(lu=lu, refine=refine, shape=K.shape, step=step, K=K)
+            self.kkt_factorisations = getattr(self, "kkt_factorisations", 0) + 1
+            st["lu"], st["refine"] = lu, refine
+
+        def direct(b):
+            lu, refine = st["lu"], st["refine"]
             x = lu.solve(b)
             if refine:
                 for _ in range(2):
                     x += lu.solve(b - K @ x)
             return x
 
-        def many(B):  # several right-hand sides: the direct solve with this step's own factorisation
-            if reuse:
-                lu2, refine = self._factor_kkt(K, nc)
-                self._kkt_cache = dict(lu=lu2, refine=refine, shape=K.shape, step=step, K=K)
-                self.kkt_factorisations = getattr(self, "kkt_factorisations", 0) + 1
-                return direct(B, lu=lu2, refine=refine)
-            return direct(B)
-
         if not reuse:
-            direct.many = many
+            refactor()
+            direct.many = direct
             return direct
-        lu, K0, refine0 = cache["lu"], cache["K"], cache["refine"]
-
-        def prec(b):  # the old factorisation, refined against the old matrix: an accurate inverse of K0
-            x = lu.solve(b)
-            if refine0:
-                for _ in range(2):
-                    x += lu.solve(b - K0 @ x)
-            return x
-        M = spla.LinearOperator(K.shape, matvec=prec, dtype=np.float64)
+        lu0 = cache["lu"]
+        prec = getattr(lu0, "raw_solve", lu0.solve)  # the old factor alone (no refinement against the old K)
 
         def iterative(b):
-            x0 = prec(b)
-            its = [0]
-            x, info = spla.gmres(K, b, x0=x0, M=M, rtol=self.kkt_rtol, atol=0.0, restart=30, maxiter=1,
-                                 callback=lambda _: its.__setitem__(0, its[0] + 1), callback_type="pr_norm")
-            self.last_kkt_gmres_iterations = its[0]
-            bad = info != 0 or not np.linalg.norm(b - K @ x) <= 10 * self.kkt_rtol * np.linalg.norm(b)
-            if bad:  # stalled (true residual checked): refactorise this step's matrix and solve directly
-                lu2, refine = self._factor_kkt(K, nc)
-                self._kkt_cache = dict(lu=lu2, refine=refine, shape=K.shape, step=step, K=K)
-                self.kkt_factorisations = getattr(self, "kkt_factorisations", 0) + 1
-                x = lu2.solve(b)
-                if refine:
-                    for _ in range(2):
-                        x += lu2.solve(b - K @ x)
+            if "lu" in st:  # this step already refactorised (GMRES stalled on an earlier right-hand side)
+                return direct(b)
+            x, its, rel = fgmres(lambda v: K @ v, b, prec, rtol=self.kkt_rtol, max_iter=self.kkt_max_iterations)
+            self.last_kkt_gmres_iterations = its
+            self.kkt_gmres_iterations = getattr(self, "kkt_gmres_iterations", 0) + its
+            self.kkt_gmres_solves = getattr(self, "kkt_gmres_solves", 0) + 1
+            if not rel <= self.kkt_rtol:  # stalled: refactorise this step's matrix and solve directly
+                refactor()
+                return direct(b)
+            if its > self.kkt_refactor_iterations:
+                cache["stale"] = True  # converged, but the factorisation is getting old: refactorise next step
             return x
+
+        def many(B):  # several right-hand sides: the direct solve with this step's own factorisation
+            if "lu" not in st:
+                refactor()
+            return direct(B)
+
         iterative.many = many
         return iterative
 

@@ -49,7 +49,10 @@ class ImplicitEulerSolver(AssemblyMixin, AttachmentMixin, ForcesMixin, JointsMix
     residual and element); ``stabilization`` of hard-incompressibility drift, "projection" (ArtiSynth's
     GlobalMass) or "velocity" (−φ/(θh) in the velocity rows); ``kkt_reuse`` k > 1 reuses a KKT
     (constraint) factorisation for up to k steps as the preconditioner of GMRES on each step's own system
-    (solved to ``kkt_rtol`` = 1e-9, so the step is unchanged; refactorised when GMRES stalls);
+    (solved to the true relative residual ``kkt_rtol`` = 1e-9, so the step is unchanged to that tolerance;
+    refactorised the step after a solve needs more than ``kkt_refactor_iterations`` = 8 GMRES iterations, and at
+    once when GMRES stalls), and with hard incompressibility the projection's Schur-complement Cholesky likewise
+    as the preconditioner of CG (:mod:`~warpskin.dynamics.krylov`);
     ``kkt_backend`` the KKT factorisation with hard incompressibility: "pardiso" (MKL PARDISO LDLᵀ, symbolic
     analysis once, numeric factorisation per step; optional dependency pypardiso), "superlu" (SciPy, ordered and
     factorised every step) or "auto" (PARDISO when installed).
@@ -64,7 +67,7 @@ class ImplicitEulerSolver(AssemblyMixin, AttachmentMixin, ForcesMixin, JointsMix
                  cg_rtol: float = 1e-6, cg_max_iter: int = 5000, check_inversion: bool = True,
                  refactor_every: int = 1, assembly: str = "host", integrator: str = "backward-euler",
                  newton_tol: float | None = None, stabilization: str = "projection", kkt_reuse: int = 1,
-                 kkt_backend: str = "auto"):
+                 kkt_backend: str = "auto", kkt_rtol: float = 1e-9, kkt_refactor_iterations: int = 8):
         if kkt_backend not in ("auto", "pardiso", "superlu"):
             raise InputError(f"kkt_backend must be 'auto', 'pardiso' or 'superlu', got {kkt_backend!r}")
         if kkt_backend == "pardiso":
@@ -74,8 +77,17 @@ class ImplicitEulerSolver(AssemblyMixin, AttachmentMixin, ForcesMixin, JointsMix
                 raise InputError("kkt_backend='pardiso' needs MKL PARDISO: pip install pypardiso (warpskin[fast]), "
                                  "or use kkt_backend='superlu'")
         self.kkt_backend = kkt_backend
-        if int(kkt_reuse) < 1:
-            raise InputError(f"kkt_reuse must be >= 1 (steps a KKT factorisation serves), got {kkt_reuse!r}")
+        if isinstance(kkt_reuse, bool) or not isinstance(kkt_reuse, (int, np.integer)) or kkt_reuse < 1:
+            raise InputError(f"kkt_reuse must be an integer >= 1 (steps a KKT factorisation serves), got {kkt_reuse!r}")
+        if not (isinstance(kkt_rtol, (int, float)) and 0 < kkt_rtol <= 1e-6):
+            raise InputError(f"kkt_rtol must be a relative residual in (0, 1e-6] (the reused-factorisation GMRES solves "
+                             f"are exact to it), got {kkt_rtol!r}")
+        if isinstance(kkt_refactor_iterations, bool) or not isinstance(kkt_refactor_iterations, (int, np.integer)) \
+                or kkt_refactor_iterations < 0:
+            raise InputError(f"kkt_refactor_iterations must be an integer >= 0 (GMRES iterations past which a reused "
+                             f"factorisation is refreshed), got {kkt_refactor_iterations!r}")
+        self.kkt_rtol = float(kkt_rtol)
+        self.kkt_refactor_iterations = int(kkt_refactor_iterations)
         if integrator not in INTEGRATORS:
             raise InputError(f"integrator must be one of {', '.join(map(repr, INTEGRATORS))}, got {integrator!r}")
         self.integrator = integrator

@@ -88,8 +88,10 @@ class ConstraintMixin:
             try:
                 if minv is not None:  # diagonal M̃: Schur complement G̃ M̃⁻¹ G̃ᵀ (SPD), factorised (sparse, nc × nc)
                     WG = Gr.T.multiply(minv[:, None]).tocsc()
-                    S = (Gr @ WG - reg).tocsc()
-                    mu = self._spd_solve(S, -phi)
+                    if self.kkt_reuse > 1:  # PCG on G̃ M̃⁻¹ G̃ᵀ preconditioned by an earlier Cholesky of it
+                        mu = self._schur_solve(Gr, WG, reg, -phi, step)
+                    else:
+                        mu = self._spd_solve((Gr @ WG - reg).tocsc(), -phi)
                     sol = np.asarray(WG @ mu).ravel()
                 else:
                     K = sp.bmat([[Mt, Gr.T], [Gr, reg]], format="csc")
@@ -121,18 +123,50 @@ class ConstraintMixin:
             self._proj_mass = out
         return out
 
-    def _spd_solve(self, S, b):
-        """S⁻¹ b for the projection's SPD Schur complement S (nc × nc): a sparse LDLᵀ (SuperLU, symmetric
-        mode, no pivoting; or PARDISO's Cholesky with ``kkt_backend`` "pardiso") checked by the residual and refined; it replaces a Jacobi-CG that needed ~200
-        iterations (the Q1-P0 Schur complement is ill-conditioned)."""
+    #: the projection's PCG (with ``kkt_reuse`` > 1): relative residual, and the iterations past which the
+    #: Schur complement is refactorised (at the next solve; at once when PCG has not converged by 3× that)
+    projection_rtol = 1e-10
+    projection_refactor_iterations = 6
+
+    def _spd_factor(self, S):
+        """(factorisation with .solve, S as factorised) of the projection's SPD Schur complement."""
         if self._kkt_backend() == "pardiso":  # Cholesky, the pattern's analysis kept across calls
             from .pardiso import SymmetricFactorCache
 
             if getattr(self, "_pardiso_proj_cache", None) is None:
                 self._pardiso_proj_cache = SymmetricFactorCache(mtype=2, threads=self.pardiso_threads)
-            lu, S = self._pardiso_proj_cache.factor(S)
-        else:
-            lu = spla.splu(S, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
+            return self._pardiso_proj_cache.factor(S)
+        return spla.splu(S, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True)), S
+
+    def _schur_solve(self, Gr, WG, reg, b, step):
+        """S⁻¹ b for S = G̃ M̃⁻¹ G̃ᵀ − reg without forming S: PCG (matrix-free S v = G̃ (M̃⁻¹ G̃ᵀ v) − reg v) to
+        ``projection_rtol``, preconditioned by the Cholesky of an earlier step's S (up to ``kkt_reuse`` steps
+        old); S is formed and refactorised when the factorisation is that old, when the last PCG needed more
+        than ``projection_refactor_iterations``, or when PCG stalls. ``projection_factorisations`` and
+        ``projection_pcg_iterations`` count."""
+        from .krylov import pcg
+
+        c = getattr(self, "_schur_cache", None)
+        if c is not None and c["n"] == Gr.shape[0] and step - c["step"] < self.kkt_reuse and not c["stale"]:
+            rd = reg.diagonal()
+            x, its, rel = pcg(lambda v: Gr @ (WG @ v) - rd * v, b, c["lu"].solve, rtol=self.projection_rtol,
+                              max_iter=3 * self.projection_refactor_iterations)
+            self.projection_pcg_iterations = getattr(self, "projection_pcg_iterations", 0) + its
+            if rel <= self.projection_rtol:
+                c["stale"] = its > self.projection_refactor_iterations
+                return x
+        S = (Gr @ WG - reg).tocsc()
+        x = self._spd_solve(S, b)  # factorises S (PARDISO: the shared handle, kept as the preconditioner)
+        self._schur_cache = dict(lu=self._last_spd_lu, n=Gr.shape[0], step=step, stale=False)
+        self.projection_factorisations = getattr(self, "projection_factorisations", 0) + 1
+        return x
+
+    def _spd_solve(self, S, b):
+        """S⁻¹ b for the projection's SPD Schur complement S (nc × nc): a sparse LDLᵀ (SuperLU, symmetric
+        mode, no pivoting; or PARDISO's Cholesky with ``kkt_backend`` "pardiso") checked by the residual and refined; it replaces a Jacobi-CG that needed ~200
+        iterations (the Q1-P0 Schur complement is ill-conditioned)."""
+        lu, S = self._spd_factor(S)
+        self._last_spd_lu = lu
         x = lu.solve(b)
         nb = np.linalg.norm(b)
         for _ in range(3):
