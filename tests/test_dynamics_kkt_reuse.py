@@ -61,10 +61,10 @@ def _block():
     return b.finalize("cpu", scalar="float64"), X
 
 
-def _run(model, X, steps, record=None, **kw):
+def _run(model, X, steps, record=None, cls=ImplicitEulerSolver, **kw):
     """Steps of the clamped incompressible block under a sideways load that changes every step (so the
     stiffness changes); ``record`` collects (K, b, x) of every KKT solve."""
-    sv = ImplicitEulerSolver(model, integrator="trapezoidal", **kw)
+    sv = cls(model, integrator="trapezoidal", **kw)
     if record is not None:
         inner = sv._kkt_solver
 
@@ -188,3 +188,23 @@ def test_tongue_reuse_matches_the_direct_step(wp, airway_data, drive):
     assert max(rec) <= 1e-9
     assert scale > 1e-5 and diff <= 1e-8 * scale
     assert sv.kkt_gmres_solves >= 8 and sv.kkt_factorisations <= 8
+
+
+def test_a_step_hook_keeps_direct_solves(wp):
+    """With a step hook (the tracking controller's H columns come from many solves of the step's system),
+    kkt_reuse leaves the KKT solves direct with the step's own factorisation: no GMRES, the same states as
+    refactorising every step (to rounding), while the projection still reuses its Cholesky."""
+    model, X = _block()
+    _, xd = _run(model, X, 6)
+    seen = []
+
+    class Hooked(ImplicitEulerSolver):
+        def __init__(self, *a, **k):
+            super().__init__(*a, **k)
+            self.step_hook = lambda **kw: seen.append(kw["step"])
+
+    sv, xh = _run(model, X, 6, cls=Hooked, kkt_reuse=6)
+    assert seen == list(range(6))
+    assert getattr(sv, "kkt_gmres_solves", 0) == 0 and sv.kkt_factorisations == 6
+    assert sv.projection_factorisations < 6
+    assert np.abs(xh - xd).max() <= 1e-10 * np.abs(xd - X).max()

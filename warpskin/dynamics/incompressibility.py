@@ -130,6 +130,8 @@ class IncompressibilityRows:
             phis.append(self.node_map @ phi_e)
         if not blocks:
             return None, None
+        if len(blocks) == 1:
+            return blocks[0], phis[0]
         return sp.vstack(blocks).tocsr(), np.concatenate(phis)
 
     def labels(self):

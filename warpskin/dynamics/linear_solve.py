@@ -227,14 +227,17 @@ class LinearSolveMixin:
         earlier step's K, to the true relative residual ``kkt_rtol``. Refactorised (this step's K) when the
         factorisation is ``kkt_reuse`` steps old, when the last solve needed more than
         ``kkt_refactor_iterations`` (then at the next step), or at once when GMRES does not reach
-        ``kkt_rtol`` within ``kkt_max_iterations``. Counters: ``last_kkt_gmres_iterations``,
+        ``kkt_rtol`` within ``kkt_max_iterations``; every step while a ``step_hook`` is set. Counters: ``last_kkt_gmres_iterations``,
         ``kkt_gmres_iterations`` (sum), ``kkt_gmres_solves``, ``kkt_factorisations``."""
         from .krylov import fgmres
 
         step = getattr(self, "_current_step", 0)
         cache = getattr(self, "_kkt_cache", None)
+        # a step hook (the tracking controller) takes many solves of the step's system (its H columns): those
+        # stay direct solves with this step's own factorisation, as without reuse
         reuse = self.kkt_reuse > 1 and cache is not None and cache["shape"] == K.shape and \
-            step - cache["step"] < self.kkt_reuse and not cache.get("stale", False)
+            step - cache["step"] < self.kkt_reuse and not cache.get("stale", False) and \
+            getattr(self, "step_hook", None) is None
         st = {"K": K}  # this step's own factorisation, once made
 
         def refactor():

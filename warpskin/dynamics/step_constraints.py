@@ -50,6 +50,8 @@ class ConstraintMixin:
             return None, None
         self._x_dev.assign(x.astype(np.float32 if self.model.scalar == "float32" else np.float64))
         Gs, phis = zip(*(r.rows(self._x_dev) for r in self._incomp))
+        if len(Gs) == 1:
+            return Gs[0], phis[0]
         return sp.vstack(Gs).tocsr(), np.concatenate(phis)
 
     def _constraint_rows(self, x, bp, bq, u_k, u_n, h, first):
