@@ -90,14 +90,16 @@ def _run(model, X, steps, record=None, cls=ImplicitEulerSolver, **kw):
     return sv, np.array(out)
 
 
-def test_reused_factorisation_solves_match_the_direct_solve(wp):
-    """kkt_reuse = 6 against refactorising every step (same backend): every GMRES solve's true residual on
+@pytest.mark.parametrize("backend", ["auto", "superlu"])
+def test_reused_factorisation_solves_match_the_direct_solve(wp, backend):
+    """kkt_reuse = 6 against refactorising every step (same backend, PARDISO when installed or SuperLU):
+    every GMRES solve's true residual on
     its own step's KKT matrix ≤ kkt_rtol, and the positions equal to 1e-8 of the displacement over 12 steps;
     fewer factorisations than steps, for the KKT and the projection's Schur complement."""
     model, X = _block()
-    direct_sv, xd = _run(model, X, 12)
+    direct_sv, xd = _run(model, X, 12, kkt_backend=backend)
     rec = []
-    sv, xr = _run(model, X, 12, record=rec, kkt_reuse=6)
+    sv, xr = _run(model, X, 12, record=rec, kkt_reuse=6, kkt_backend=backend)
     assert sv.kkt_gmres_solves >= 6 and sv.kkt_factorisations < 12
     assert sv.projection_factorisations < 12 and sv.projection_pcg_iterations > 0
     for K, b, x in rec:

@@ -1,5 +1,5 @@
-"""`warpskin bench fem`'s tongue-step rows: the default solver's step of the ArtiSynth tongue agrees with
-the SciPy SuperLU reference stepped in the same process (tiny budgets; skipped without the airway data),
+"""`warpskin bench fem`'s tongue-step rows: the default solver's step of the ArtiSynth tongue, and the
+reused-factorisation (kkt_reuse) step, agree with the SciPy SuperLU reference stepped in the same process (tiny budgets; skipped without the airway data),
 and the rows skip cleanly, as JSON, without the data."""
 
 import json
@@ -31,6 +31,11 @@ def test_tongue_step_agrees_with_the_superlu_reference(wp, airway_data):
         assert 0 < sum(r[f"{ph}_ms"] for ph in PHASES) <= r["ms_mean"] * 1.001
     if fast["backend"] == "pardiso":
         assert fast["kkt_analyses"] == 1  # the pattern is analysed once, then only refactorised
+    # kkt_reuse: GMRES with the first step's factorisation as preconditioner, same answer to the tolerance
+    reuse = rows["tongue-step-reuse"]
+    assert reuse["kkt_reuse"] > 1 and reuse["agree"] and reuse["max_rel_diff"] < 1e-6
+    assert reuse["kkt_gmres_solves"] >= 1 and reuse["kkt_factorisations"] < reuse["steps"]
+    assert 0 < sum(reuse[f"{ph}_ms"] for ph in PHASES) <= reuse["ms_mean"] * 1.001
 
 
 def test_tongue_step_with_maxilla_contact_agrees(wp, airway_data):
