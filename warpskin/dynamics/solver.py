@@ -375,9 +375,8 @@ class ImplicitEulerSolver(AssemblyMixin, AttachmentMixin, ForcesMixin, JointsMix
             Mu_n[: self.n3] = (1.0 * m.consistent_mass) @ u_n[: self.n3]
         else:
             Mu_n[: self.n3] = np.repeat(m.node_mass, 3) * u_n[: self.n3]
-        KD = T @ np.column_stack([kau, dv])  # one pass over T: θ² h² K and C per CSR entry
-        Kd = np.ascontiguousarray(KD[:, 0])
-        Dd = np.ascontiguousarray(KD[:, 1])
+        Kd = T @ kau  # θ² h² K per CSR entry
+        Dd = T @ dv  # C per CSR entry
         data = Kd + th * h * Dd + T_mb @ mb
         A = sp.csr_matrix((data, self._A_indices, self._A_indptr), shape=(self.ndof, self.ndof))
         cache = self._step_cache
