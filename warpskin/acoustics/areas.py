@@ -101,11 +101,18 @@ def centreline_planes(centreline, n_planes: int = 20, *, lateral=(0.0, 1.0, 0.0)
 
 def edge_table(faces: np.ndarray) -> tuple[np.ndarray, int]:
     """face_edges (m, 3) int32: id of undirected edge (f[k], f[k+1]); and the number of edges."""
+    fe, ev = edge_vertices(faces)
+    return fe, len(ev)
+
+
+def edge_vertices(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """face_edges (m, 3) int32 as :func:`edge_table`, and the edges' vertices (E, 2) int64, lower id first
+    (the order in which the section kernel computes an edge's crossing)."""
     f = np.asarray(faces, dtype=np.int64)
     e = np.stack([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]], axis=1).reshape(-1, 2)
     e.sort(axis=1)
-    _, inv = np.unique(e, axis=0, return_inverse=True)
-    return inv.reshape(-1, 3).astype(np.int32), int(inv.max()) + 1
+    uniq, inv = np.unique(e, axis=0, return_inverse=True)
+    return inv.reshape(-1, 3).astype(np.int32), uniq
 
 
 class PlaneSectioner:
@@ -124,7 +131,8 @@ class PlaneSectioner:
             raise MeshError(f"faces: expected (m, 3) triangles, got shape {faces.shape}")
         if faces.min() < 0 or faces.max() >= n_points:
             raise MeshError(f"faces: vertex indices outside 0..{n_points - 1}")
-        fe, self.n_edges = edge_table(faces)
+        fe, self.edge_vertices = edge_vertices(faces)
+        self.n_edges = len(self.edge_vertices)
         wp = self.wp
         self.n_points = int(n_points)
         self.n_faces = len(faces)
@@ -270,6 +278,8 @@ class AreaFunctionTracker:
 
     def _regions(self, planes: Planes) -> list[Region]:
         cs = self.sectioner.contours(planes)
+        #: the last update's contours per plane (the regions' ``members`` index them)
+        self.contours = cs
         centres = self._centres if self._centres is not None else np.zeros((len(cs), 2))
         regions = [
             region_area(c, centre=centres[i], rectangle=self.rectangle, open_contours=self.open_contours,
@@ -293,7 +303,9 @@ class AreaFunctionTracker:
             planes = centreline_planes(cen, self.n_planes, lateral=self.lateral)
             regions = self._regions(planes)
         areas = np.array([max(r.area, self.floor) for r in regions])
-        return AreaFunction(areas, planes, regions)
+        #: the last update's result (its regions index :attr:`contours`)
+        self.last = AreaFunction(areas, planes, regions)
+        return self.last
 
 
 def area_function(points, faces, centreline, n_planes: int = 20, **options) -> AreaFunction:

@@ -15,10 +15,12 @@ import numpy as np
 
 @dataclass
 class Contour:
-    """One section contour: ``points`` (k, 2) in the plane frame (m); ``closed`` False at a mesh boundary."""
+    """One section contour: ``points`` (k, 2) in the plane frame (m); ``closed`` False at a mesh boundary;
+    ``edges`` (k,) int: the id of the mesh edge each point lies on (:func:`.areas.edge_table`), or None."""
 
     points: np.ndarray
     closed: bool
+    edges: np.ndarray | None = None
 
     @property
     def signed_area(self) -> float:
@@ -127,7 +129,7 @@ def chain_segments(uv: np.ndarray, edges: np.ndarray) -> list[Contour]:
             walk(s, 0, back)
             # back holds ends leaving towards the start; reverse it to run boundary -> s
             ids = back[::-1] + fwd
-        contours.append(Contour(points=pts[ids], closed=closed))
+        contours.append(Contour(points=pts[ids], closed=closed, edges=ends[ids]))
     return contours
 
 
@@ -137,7 +139,9 @@ class Region:
 
     status: 'enclosing' (a closed contour around the centreline point), 'nearest' (the point was in
     no contour; the nearest one was used), 'sum' (ArtiSynth rule: all closed contours), 'miss'
-    (no usable contour: the floor is used).
+    (no usable contour: the floor is used). ``members``: the (index into the plane's contours, sign)
+    pairs whose polygon areas make the area (+1 the outer contour, −1 its islands; every contour for
+    'sum'); ``clipped``: a member was clipped by the rectangle (its points are then not all on mesh edges).
     """
 
     area: float
@@ -145,12 +149,16 @@ class Region:
     status: str
     n_contours: int
     n_open: int
+    members: tuple = ()
+    clipped: bool = False
 
 
-def _prepare(contours: list[Contour], rectangle, open_contours: str) -> list[np.ndarray]:
-    polys = []
-    for c in contours:
+def _prepare(contours: list[Contour], rectangle, open_contours: str):
+    """The polygons (k_i, 2) of the usable contours, their indices in ``contours`` and whether each was clipped."""
+    polys, src, clipped = [], [], []
+    for i, c in enumerate(contours):
         pts = c.points
+        cut = False
         if rectangle is not None:
             hu, hv = 0.5 * rectangle[0], 0.5 * rectangle[1]
             leaves = bool(((np.abs(pts[:, 0]) > hu) | (np.abs(pts[:, 1]) > hv)).any())
@@ -158,11 +166,14 @@ def _prepare(contours: list[Contour], rectangle, open_contours: str) -> list[np.
                 if open_contours == "ignore":
                     continue  # ArtiSynth: cut by the rectangle's edge -> open -> zero
                 pts = clip_to_rectangle(pts, hu, hv)
+                cut = True
         if not c.closed and open_contours == "ignore":
             continue
         if len(pts) >= 3:
             polys.append(pts)  # an open contour is closed by the chord joining its ends
-    return polys
+            src.append(i)
+            clipped.append(cut)
+    return polys, src, clipped
 
 
 def region_area(
@@ -183,14 +194,15 @@ def region_area(
     as ArtiSynth does). 'close' clips contours to the rectangle instead.
     """
     n_open = sum(not c.closed for c in contours)
-    polys = _prepare(contours, rectangle, open_contours)
+    polys, src, clipped = _prepare(contours, rectangle, open_contours)
     centre = np.asarray(centre, dtype=np.float64)
     if not polys:
         return Region(0.0, centre.copy(), "miss", len(contours), n_open)
     areas = np.array([abs(polygon_signed_area(p)) for p in polys])
     if mode == "sum":
         big = int(np.argmax(areas))
-        return Region(float(areas.sum()), polygon_centroid(polys[big]), "sum", len(contours), n_open)
+        return Region(float(areas.sum()), polygon_centroid(polys[big]), "sum", len(contours), n_open,
+                      tuple((src[i], 1) for i in range(len(polys))), any(clipped))
     # nesting: parent = the smallest polygon containing a polygon's first vertex
     k = len(polys)
     contains = np.zeros((k, k), dtype=bool)  # contains[i, j]: polygon i contains polygon j
@@ -212,4 +224,6 @@ def region_area(
     inside = np.nonzero(contains[outer])[0]
     islands = [j for j in inside if not any(contains[m, j] for m in inside if m != j)]
     area = float(areas[outer] - sum(areas[j] for j in islands))
-    return Region(max(area, 0.0), polygon_centroid(polys[outer]), status, len(contours), n_open)
+    members = ((src[outer], 1),) + tuple((src[j], -1) for j in islands)
+    return Region(max(area, 0.0), polygon_centroid(polys[outer]), status, len(contours), n_open, members,
+                  any(clipped[i] for i in [outer, *islands]))

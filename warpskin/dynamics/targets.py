@@ -27,8 +27,9 @@ from ..errors import InputError
 
 @dataclass
 class Trajectory:
-    """Knot ``times`` (k,) s, strictly increasing, and ``positions`` (k, 3) m; linear in between, held
-    at the first/last knot outside [times[0], times[-1]]."""
+    """Knot ``times`` (k,) s, strictly increasing, and ``positions`` (k, 3) m (or (k, d) values of a
+    d-dimensional target, e.g. (k, 1) areas m² of an :class:`~warpskin.dynamics.area_targets.AreaTarget`);
+    linear in between, held at the first/last knot outside [times[0], times[-1]]."""
 
     times: np.ndarray
     positions: np.ndarray
@@ -38,7 +39,7 @@ class Trajectory:
         p = np.asarray(self.positions, dtype=np.float64)
         if p.ndim == 1 and p.shape == (3,) and t.size == 1:
             p = p[None]
-        if t.ndim != 1 or p.shape != (len(t), 3):
+        if t.ndim != 1 or p.ndim != 2 or p.shape[0] != len(t) or p.shape[1] < 1:
             raise InputError(f"trajectory: times must be (k,) and positions (k, 3); got {t.shape} and {p.shape}")
         if len(t) == 0:
             raise InputError("trajectory: needs at least one knot")
@@ -48,9 +49,14 @@ class Trajectory:
             raise InputError(f"trajectory: knot times must increase (knot {int(np.argmax(np.diff(t) <= 0)) + 1})")
         self.times, self.positions = t, p
 
+    @property
+    def dim(self) -> int:
+        """Values per knot (3 for a point)."""
+        return int(self.positions.shape[1])
+
     def at(self, t: float) -> np.ndarray:
-        """Position (3,) m at time t (s)."""
-        return np.array([np.interp(float(t), self.times, self.positions[:, i]) for i in range(3)])
+        """Position (3,) m (or value (d,)) at time t (s)."""
+        return np.array([np.interp(float(t), self.times, self.positions[:, i]) for i in range(self.dim)])
 
 
 def as_trajectory(traj) -> Trajectory:
@@ -66,9 +72,13 @@ def as_trajectory(traj) -> Trajectory:
 
 
 class Target(abc.ABC):
-    """A tracked point and its trajectory (``weight`` ≥ 0, dimensionless; ``name`` for reports)."""
+    """A tracked point and its trajectory (``weight`` ≥ 0, dimensionless; ``name`` for reports).
+
+    ``dim``: the rows the target adds to the tracking problem (3 for a point; 1 for an area); its
+    ``position`` is (dim,) and its ``jacobian`` (dim, ndof)."""
 
     kind = ""
+    dim = 3
 
     def __init__(self, trajectory, weight: float = 1.0, name: str = ""):
         self.trajectory = as_trajectory(trajectory)
@@ -77,6 +87,13 @@ class Target(abc.ABC):
             raise InputError(f"target {name or self.kind!r}: weight must be a finite number >= 0, got {weight}")
         self.weight = w
         self.name = name
+        if self.trajectory.dim != self.dim:
+            raise InputError(f"target {name or self.kind!r}: its trajectory has {self.trajectory.dim} values per knot; "
+                             f"a {self.kind or 'point'} target needs {self.dim}")
+
+    def row_weights(self) -> np.ndarray:
+        """The weight of each of the target's rows (dim,)."""
+        return np.full(self.dim, self.weight)
 
     @abc.abstractmethod
     def position(self, x, body_q, skin_points=None) -> np.ndarray:

@@ -314,9 +314,9 @@ class TrackingController:
             a = self._solve_qp(H, v_star - (v_pred - H @ a_prev), a_prev) if forced is None else forced
         v_new = v_pred + H @ (a - a_prev)  # contacts: the affine piece of the final active set, anchored there
         vbar = v_star - (v_pred - H @ a_prev)
-        resid = (v_star - v_new).reshape(-1, 3)
+        resid = v_star - v_new
         self.last = dict(H=H, vbar=vbar, v_star=v_star, v0=v_pred - H @ a_prev, v=v_new,
-                         miss=th * h * np.linalg.norm(resid, axis=1),
+                         miss=th * h * np.array([np.linalg.norm(r) for r in np.split(resid, self._splits())]),
                          at_upper=[self.exciter_names[j] for j in np.flatnonzero(a >= self._hi(a_prev) - 1e-12)],
                          F=F)
         ctx["a"] = a
@@ -396,13 +396,21 @@ class TrackingController:
         r = self.exciter_weights
         if self.normalize and r.sum() > 0:
             r = r / r.sum()
-        w = np.repeat([t.weight for t in self.targets], 3)
+        w = self._row_weights()
         c = 0.5 * float(np.sum((w * s * resid) ** 2))
         if self.w_a > 0 and np.isfinite(self.w_a):
             c += 0.5 * self.w_a * float(np.sum(r * a**2))
         if self.w_d > 0 and np.isfinite(self.w_d):
             c += 0.5 * self.w_d * float(np.sum(r * (a - a_prev) ** 2))
         return c
+
+    def _row_weights(self) -> np.ndarray:
+        """The weight of every row of H (Σ dim,): each target's ``row_weights()``."""
+        return np.concatenate([t.row_weights() for t in self.targets])
+
+    def _splits(self) -> np.ndarray:
+        """Row offsets splitting the stacked rows into targets."""
+        return np.cumsum([t.dim for t in self.targets])[:-1]
 
     def _hi(self, a_prev):
         hi = np.full(len(a_prev), self.bounds[1])
@@ -424,7 +432,7 @@ class TrackingController:
             fn = float(np.linalg.norm(H))
             s = 1.0 / fn if fn > 0 else 1.0
             r = r / r.sum() if r.sum() > 0 else r
-        w = np.repeat([t.weight for t in self.targets], 3)
+        w = self._row_weights()
         rows = [w[:, None] * (s * H)]
         rhs = [w * (s * vbar)]
         if self.w_a > 0:
