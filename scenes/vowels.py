@@ -114,6 +114,59 @@ def vowel_targets(vowel: str, node_rest, nodes, skin_points, faces, planes, rest
     return np.array(out), info
 
 
+def vowel_areas(vowel: str, planes, rest_areas=None, skin_points=None, faces=None, *,
+                exponent: float = AREA_EXPONENT, max_move: float | None = None) -> tuple[np.ndarray, list[dict]]:
+    """Target areas (P,) m² of Fant's ``vowel`` on ``planes`` (lips first: s = 0 at the lips, 1 at the
+    hypopharynx): Fant's area at s · L_Fant from the lips (the mapping :func:`vowel_targets` uses).
+
+    With ``max_move`` (m) the change is capped as the node targets are: the plane's midsagittal gap g at
+    rest (``skin_points``/``faces``, ray casts along ±u from its centre) may change by at most ``max_move``
+    under Heinz & Stevens' A ∝ d^β: g' = clip(g (A_F / A_rest)^(1/β), g − max_move, g + max_move) and the
+    target is A_rest (g'/g)^β (``rest_areas`` (P,) m²). Returns the areas and one dict per plane."""
+    from warpskin.acoustics.vowels import FANT_CM2_LIPS_FIRST
+
+    if vowel not in FANT_CM2_LIPS_FIRST:
+        raise InputError(f"vowels: unknown vowel {vowel!r} (known: {', '.join(sorted(FANT_CM2_LIPS_FIRST))})")
+    A = np.asarray(FANT_CM2_LIPS_FIRST[vowel], dtype=np.float64) * 1e-4
+    d = np.arange(len(A)) * 0.005
+    fant = np.interp(np.asarray(planes.s, dtype=np.float64) * d[-1], d, A)
+    if max_move is None:
+        return fant, [dict(plane=i, fant_cm2=1e4 * a, capped=False) for i, a in enumerate(fant)]
+    out, info = fant.copy(), []
+    for i in range(len(planes)):
+        u = planes.axis_u[i]
+        g = _ray_first_hit(planes.centres[i], u, skin_points, faces) + _ray_first_hit(planes.centres[i], -u,
+                                                                                   skin_points, faces)
+        if not np.isfinite(g):
+            raise InputError(f"vowels: plane {i} does not cross the airway along its sagittal axis")
+        g_law = g * (fant[i] / float(rest_areas[i])) ** (1.0 / exponent)
+        g_new = float(np.clip(g_law, g - max_move, g + max_move))
+        out[i] = float(rest_areas[i]) * (g_new / g) ** exponent
+        info.append(dict(plane=i, gap_mm=1e3 * g, fant_cm2=1e4 * fant[i], rest_cm2=1e4 * float(rest_areas[i]),
+                         target_cm2=1e4 * out[i], capped=bool(abs(g_law - g) > max_move)))
+    return out, info
+
+
+def _parse_planes(text, n: int) -> list[int]:
+    """Plane indices from '2-16' / '0,3,5-7' (each in 0..n-1, no repeats)."""
+    out = []
+    for part in str(text).split(","):
+        part = part.strip()
+        if not part:
+            continue
+        try:
+            a, _, b = part.partition("-")
+            lo, hi = int(a), int(b) if b else int(a)
+        except ValueError:
+            raise InputError(f"vowels: area_planes: {part!r} is not a plane number or a range a-b") from None
+        if not (0 <= lo <= hi < n):
+            raise InputError(f"vowels: area_planes: {part!r} is outside the planes 0..{n - 1}")
+        out += list(range(lo, hi + 1))
+    if not out or len(set(out)) != len(out):
+        raise InputError(f"vowels: area_planes {text!r} is empty or repeats a plane")
+    return out
+
+
 def _parse_sequence(text):
     seq = [v.strip() for v in str(text).split(",") if v.strip()]
     if not seq:
@@ -131,6 +184,12 @@ class Vowels(Scene):
         "sequence": Param("i,u,a", help="the vowels to hold, in order (comma list of i, u, a)"),
         "hold": Param(0.25, unit="s", help="how long each posture is held"),
         "glide": Param(0.1, unit="s", help="how long the targets take to move to the next posture"),
+        "targets": Param("nodes", help="what the controller tracks: 'nodes' (six tongue nodes moved by vowel_targets) "
+                                       "or 'area' (the 20 planes' areas, Fant's mapped by arc length: vowel_areas)"),
+        "area_scale": Param("log", help="area targets: 'log' (track ln A: relative errors) or 'linear' (A in m²)"),
+        "area_planes": Param("2-16", help="area targets: the planes tracked (lips = 0 … 19; comma list or ranges a-b)"),
+        "area_cap": Param("gap", help="area targets: 'gap' (each plane's midsagittal gap changes by at most max_move "
+                                      "under Heinz-Stevens' law, as the node targets) or 'none' (Fant's areas as they are)"),
         "nodes": Param(VOWEL_NODES, help="tracked midsagittal tongue-surface nodes (comma list)"),
         "jaw_open_deg": Param(6.0, unit="deg", help="jaw opening about the condyle axis for the jaw vowels"),
         "jaw_vowels": Param("a", help="the vowels with the jaw opened (comma list)"),
@@ -140,6 +199,9 @@ class Vowels(Scene):
         "max_jump": Param(0.1, help="largest excitation change per step (0: none)"),
         "chase_time": Param(0.01, unit="s", help="chase control time constant (ArtiSynth's default)"),
         "gravity": Param(True, help="gravity on the tongue (-z, 9.81 m/s^2)"),
+        "contact": Param(False, help="tongue-maxilla contact solved with the step (as the tongue-track scene)"),
+        "contact_margin": Param(4.0e-3, unit="m", help="contact detection distance"),
+        "contact_spacing": Param(2.0e-3, unit="m", help="largest spacing of the maxilla's contact points"),
         "f0": Param(110.0, unit="Hz", help="voice fundamental frequency"),
         "wav": Param("", help="write the synthesised voice to this .wav file (empty: none)"),
         "chart": Param("", help="write the F1-F2 chart of the held vowels to this PNG (empty: none)"),
@@ -160,6 +222,12 @@ class Vowels(Scene):
             raise InputError(f"vowels: jaw_open_deg must be within [0, 25] degrees (got {p['jaw_open_deg']})")
         if not (math.isfinite(p["exponent"]) and p["exponent"] > 0):
             raise InputError(f"vowels: exponent must be > 0 (got {p['exponent']})")
+        if p["targets"] not in ("nodes", "area"):
+            raise InputError(f"vowels: targets must be 'nodes' or 'area' (got {p['targets']!r})")
+        if p["area_scale"] not in ("log", "linear"):
+            raise InputError(f"vowels: area_scale must be 'log' or 'linear' (got {p['area_scale']!r})")
+        if p["area_cap"] not in ("gap", "none"):
+            raise InputError(f"vowels: area_cap must be 'gap' or 'none' (got {p['area_cap']!r})")
         if not (math.isfinite(p["max_move"]) and p["max_move"] > 0):
             raise InputError(f"vowels: max_move must be a positive length in m (got {p['max_move']})")
         for key in ("wav", "chart", "spectrogram"):
@@ -217,7 +285,17 @@ class Vowels(Scene):
         # ArtiSynth's integrator for this tongue (trapezoidal) and a fresh KKT factorisation every step: the
         # controller's 18 response solves a step are then direct (with kkt_reuse each is a GMRES solve, and the
         # controller took 3.4 s a step against 0.47 s for the step itself)
-        self.solver = CoupledSolver(self.model, skins=[self.skin], integrator=TONGUE_INTEGRATOR)
+        pairs = []
+        if p["contact"]:  # the maxilla is fixed in the world; the tongue's closed FEM surface meets it
+            from warpskin.coupling import fem_collidable, world_collidable
+
+            for key in ("contact_margin", "contact_spacing"):
+                if not (math.isfinite(p[key]) and p[key] > 0):
+                    raise InputError(f"vowels: {key} must be a positive length in m (got {p[key]})")
+            mx = world_collidable(rigid["maxilla"].mesh, "maxilla", spacing=float(p["contact_spacing"]))
+            pairs = [(mx, fem_collidable(self.model, self.model.fems[0], name="tongue"))]
+        self.solver = CoupledSolver(self.model, skins=[self.skin], integrator=TONGUE_INTEGRATOR, contact_pairs=pairs,
+                                    margin=float(p["contact_margin"]))
         self.state = self.model.state()
         self.solver.update_skin_points(self.state)
         self.control = self.model.control()
@@ -234,14 +312,30 @@ class Vowels(Scene):
         self.nodes = parse_nodes(p["nodes"], self.model.node_count)
         X = self.model.node_rest
         self.posture_targets, self.posture_info = {}, {}
-        for v in set(seq):
+        for v in (set(seq) if p["targets"] == "nodes" else ()):
             tgt, info = vowel_targets(v, X, self.nodes, skin_mesh.points, skin_mesh.faces, self.voice.tracker.planes,
                                       rest_lips_first, exponent=p["exponent"], max_move=p["max_move"])
             self.posture_targets[v], self.posture_info[v] = tgt, info
+        self.area_mode = p["targets"] == "area"
         targets = []
-        for j, n in enumerate(self.nodes):
-            pos = [X[n]] + sum([[self.posture_targets[v][j]] * 2 for v in seq], [])
-            targets.append(NodeTarget(n, Trajectory(self.knot_times, np.array(pos)), name=f"node {n}"))
+        if self.area_mode:
+            from warpskin.dynamics.area_targets import SkinSections, area_targets
+
+            planes = self.voice.tracker.planes
+            cap = p["max_move"] if p["area_cap"] == "gap" else None
+            self.area_goal, self.area_info = {}, {}
+            for v in set(seq):
+                self.area_goal[v], self.area_info[v] = vowel_areas(
+                    v, planes, rest_lips_first, skin_mesh.points, skin_mesh.faces, exponent=p["exponent"], max_move=cap)
+            knots = np.array([rest_lips_first] + sum([[self.area_goal[v]] * 2 for v in seq], []))
+            self.sections = SkinSections(self.skin, airway_centreline(), len(planes), follow=True)
+            self.area_planes = _parse_planes(p["area_planes"], len(planes))
+            targets = area_targets(self.sections, self.knot_times, knots[:, self.area_planes], planes=self.area_planes,
+                                   log=p["area_scale"] == "log")
+        else:
+            for j, n in enumerate(self.nodes):
+                pos = [X[n]] + sum([[self.posture_targets[v][j]] * 2 for v in seq], [])
+                targets.append(NodeTarget(n, Trajectory(self.knot_times, np.array(pos)), name=f"node {n}"))
         self.tracker = TrackingController(self.solver, targets, w_a=p["w_a"], max_jump=p["max_jump"] or None,
                                           chase_time=p["chase_time"] or None)
         self.audio, self.flow, self.frame_times, self.frame_areas = [], [], [], []
@@ -277,7 +371,8 @@ class Vowels(Scene):
         recorder.set_mesh_points("airway", pts, time)
         recorder.set_mesh_points("tongue", st.node_q, time)
         recorder.set_mesh_points("jaw", self._jaw_points(), time)
-        recorder.set_points("targets", np.array([t.trajectory.at(time) for t in self.tracker.targets]), time)
+        if not self.area_mode:
+            recorder.set_points("targets", np.array([t.trajectory.at(time) for t in self.tracker.targets]), time)
         if self._last_t is None:
             self.voice.areas(pts)
         elif time > self._last_t:
@@ -299,10 +394,21 @@ class Vowels(Scene):
         from warpskin.acoustics import closed_phase_formants, lpc_formants, tract_formants
 
         v = self.sequence[k]
-        err = np.asarray(self.tracker.errors[-1]) if self.tracker.errors else np.zeros(len(self.nodes))
+        err = np.asarray(self.tracker.errors[-1]) if self.tracker.errors else np.zeros(len(self.tracker.targets))
         if not np.all(np.isfinite(err)):
             raise InputError(f"vowels: /{v}/: non-finite tracking residual")
         areas = self.frame_areas[-1]
+        extra = {}
+        if self.area_mode:  # per plane: the area reached over the target's (lips first)
+            ratio = areas / self.area_goal[v]
+            tracked = self.area_planes
+            extra = dict(area_ratio=[round(float(r), 3) for r in ratio],
+                         log_error=[round(float(np.mean(np.abs(np.log(self.rest_areas[tracked] / self.area_goal[v][tracked])))), 3),
+                                    round(float(np.mean(np.abs(np.log(ratio[tracked])))), 3)],
+                         target_areas_mm2=[round(1e6 * float(a), 1) for a in self.area_goal[v]],
+                         unreached_planes=[int(i) for i in np.flatnonzero(np.abs(np.log(ratio)) > math.log(1.25))],
+                         nodes_moved_mm=dict(zip(map(str, self.nodes), [round(1e3 * float(d), 2) for d in np.linalg.norm(
+                             self.state.node_q[self.nodes] - self.model.node_rest[self.nodes], axis=1)])))
         length = self.voice.tracker.planes.length
         tf = [f.frequency for f in tract_formants(np.maximum(areas[::-1], self.voice.min_area), length)][:3]
         fs = self.voice.fs
@@ -318,8 +424,8 @@ class Vowels(Scene):
             except InputError:  # the glottis did not close long enough: no closed-phase estimate
                 pass
         self.results[f"{k}:{v}"] = dict(
-            vowel=v, time=t1, residual_mm=[round(1e3 * float(e), 3) for e in err],
-            unreachable=[self.nodes[j] for j in np.flatnonzero(err > 1e-3)],
+            vowel=v, time=t1, residual_mm=[round(1e3 * float(e), 3) for e in err] if not self.area_mode else None,
+            unreachable=[self.nodes[j] for j in np.flatnonzero(err > 1e-3)] if not self.area_mode else [], **extra,
             at_bound=list(self.tracker.last.get("at_upper", [])),
             excitations={n: round(float(a), 3) for n, a in zip(self.tracker.exciter_names, self.tracker.excitations)
                          if a > 1e-3},
@@ -361,7 +467,15 @@ class Vowels(Scene):
             out[f"/{r['vowel']}/ F1-F3 transfer function (Hz)"] = r["tf"]
             out[f"/{r['vowel']}/ F1-F3 autocorrelation LPC of the sound (Hz)"] = r["lpc"]
             out[f"/{r['vowel']}/ F1-F3 closed-phase LPC of the sound (Hz)"] = r["cp"]
-            out[f"/{r['vowel']}/ tracking residual per node (mm)"] = dict(zip(map(str, self.nodes), r["residual_mm"]))
+            if self.area_mode:
+                out[f"/{r['vowel']}/ area reached / target per plane (lips → hypopharynx)"] = r["area_ratio"]
+                out[f"/{r['vowel']}/ target areas (mm², Fant by arc length)"] = r["target_areas_mm2"]
+                out[f"/{r['vowel']}/ mean |ln(A / A*)| over the tracked planes: rest, end of hold"] = r["log_error"]
+                if r["unreached_planes"]:
+                    out[f"/{r['vowel']}/ planes more than 25 % off their target area"] = r["unreached_planes"]
+                out[f"/{r['vowel']}/ tracked-node displacement from rest (mm, for comparison)"] = r["nodes_moved_mm"]
+            else:
+                out[f"/{r['vowel']}/ tracking residual per node (mm)"] = dict(zip(map(str, self.nodes), r["residual_mm"]))
             if r["unreachable"]:
                 miss = dict(zip(self.nodes, r["residual_mm"]))
                 out[f"/{r['vowel']}/ not reached"] = (
@@ -377,6 +491,11 @@ class Vowels(Scene):
             capped = [i["node"] for i in info if i["capped"]]
             if capped:
                 out[f"/{v}/ target moves capped at max_move"] = capped
+        for v, info in getattr(self, "area_info", {}).items():
+            capped = [i["plane"] for i in info if i["capped"]]
+            if capped:
+                out[f"/{v}/ target areas capped (gap change at max_move)"] = capped
+        out["tongue-maxilla contact"] = bool(self.p["contact"])
         out["tongue"] = (f"{self.solver.integrator} integrator, hard incompressibility on "
                          f"{int(sum(np.count_nonzero(c) for c in (self.model.element_incomp or [])))} elements")
         key = "jaw-attached nodes: largest distance from the rigid jaw motion (mm)"

@@ -172,3 +172,29 @@ def test_area_target_bad_input(wp):
         SkinSections(skin, cl, rectangle=(0.04, 0.05))
     with pytest.raises(InputError, match="needs 3"):
         NodeTarget(0, Trajectory(np.zeros(1), np.ones((1, 1))))
+
+
+def test_log_area_target_tracks_relative_errors(wp):
+    # ln A tracked: the row is (1/A) dA/dt, so H of the log target is H of the area target over A, and the
+    # section follows the same target; linearised in ln A, a step that changes A by δ = 0.25 % lands within
+    # δ²/2 ≈ 3e-6 of it (the linear target lands exactly: A is affine in the body's lift)
+    from warpskin.dynamics.area_targets import SkinSections, area_targets
+    from warpskin.dynamics.tracking import TrackingController
+
+    cl = np.array([[0.0, 0.0, 0.004], [0.0, 0.0, 0.036]])
+    Hs, As = {}, {}
+    for log in (False, True):
+        model, solver, skin, body = _lifted_tube()
+        sec = SkinSections(skin, cl, n_planes=3)
+        A0 = sec.areas(model.node_rest, model.state().body_q)
+        ts = np.array([0.0, 0.1])
+        tg = area_targets(sec, ts, np.vstack([A0, 1.05 * A0]), log=log)
+        assert tg[0].target_area(0.05) == pytest.approx(A0[0] * (np.sqrt(1.05) if log else 1.025), rel=1e-12)
+        ctl = TrackingController(solver, tg[:1], w_a=0.0)
+        st, con = model.state(), model.control()
+        for _ in range(6):
+            ctl.step(st, st, con, H)
+        Hs[log] = ctl.last["H"][0, 0]
+        As[log] = sec.areas(st.node_q, st.body_q)[0]
+        assert As[log] == pytest.approx(tg[0].target_area(st.time), rel=1e-5 if log else 1e-9)
+    assert Hs[True] == pytest.approx(Hs[False] / As[True], rel=0.02)

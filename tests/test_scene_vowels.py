@@ -110,3 +110,22 @@ def test_speech_postures_cli_refuses_bad_input(capsys):
     assert "unknown vowel 'e'" in capsys.readouterr().err
     assert main(["speech", "transition", "--hold", "-1"]) != 0
     assert "--hold must be > 0" in capsys.readouterr().err
+
+
+def test_vowels_scene_tracks_the_area_function(wp, airway_data):
+    # area targets (CI size: /i/, 20 steps, with the tongue-maxilla contact): the tracked planes' areas move
+    # towards Fant's /i/ (mean |ln(A/A*)| falls from the rest tract's), the summary reports each plane
+    s = run_scene("vowels", duration=0.1, params={"data": str(airway_data), "sequence": "i", "hold": 0.05,
+                                                  "glide": 0.05, "targets": "area", "contact": True})["scene_summary"]
+    ratio = s["/i/ area reached / target per plane (lips → hypopharynx)"]
+    assert len(ratio) == 20 and all(math.isfinite(r) and r > 0 for r in ratio)
+    rest, end = s["/i/ mean |ln(A / A*)| over the tracked planes: rest, end of hold"]
+    assert end < 0.8 * rest
+    assert s["tongue-maxilla contact"] is True
+    tf = s["/i/ F1-F3 transfer function (Hz)"]
+    assert len(tf) == 3 and tf[0] < tf[1] < tf[2]
+    assert "/i/ tracking residual per node (mm)" not in s
+    with pytest.raises(InputError, match="targets must be 'nodes' or 'area'"):
+        run_scene("vowels", duration=0.01, params={"data": str(airway_data), "targets": "areas"})
+    with pytest.raises(InputError, match="outside the planes 0..19"):
+        run_scene("vowels", duration=0.01, params={"data": str(airway_data), "targets": "area", "area_planes": "2-20"})

@@ -29,6 +29,15 @@ def add_posture_commands(sub):
         p.add_argument("--glide", type=float, default=defaults["glide"], help="s between vowels (default %(default)s)")
         p.add_argument("--jaw-open", type=float, default=6.0, help="jaw opening for /a/ (degrees, default %(default)s)")
         p.add_argument("--f0", type=float, default=110.0, help="voice F0 (Hz, default %(default)s)")
+        p.add_argument("--targets", choices=("nodes", "area"), default="nodes",
+                       help="track six tongue nodes moved towards Fant's areas (nodes) or the 20 planes' areas "
+                            "themselves (area; docs/vowels.md) (default %(default)s)")
+        p.add_argument("--area-scale", choices=("log", "linear"), default="log",
+                       help="with --targets area: track ln A (relative errors) or A in m² (default %(default)s)")
+        p.add_argument("--contact", action="store_true", help="tongue-maxilla contact solved with the step")
+        p.add_argument("--area-cap", choices=("gap", "none"), default="gap",
+                       help="with --targets area: cap each plane's gap change at 5 mm through Heinz-Stevens' law "
+                            "(gap) or take Fant's areas as they are (none) (default %(default)s)")
         post, trans = name == "postures", name == "transition"
         p.add_argument("--chart", help="F1-F2 chart PNG" + (" (default vowels_chart.png)" if post else ""))
         p.add_argument("--wav", help="sound WAV" + (" (default iua.wav)" if trans else ""))
@@ -55,7 +64,8 @@ def cmd_postures(args) -> int:
         chart, wav, spec = args.chart or "", args.wav or "iua.wav", args.spectrogram or "iua_spectrogram.png"
     n = len([v for v in args.sequence.split(",") if v.strip()])
     params = dict(data=args.data, sequence=args.sequence, hold=args.hold, glide=args.glide, jaw_open_deg=args.jaw_open,
-                  f0=args.f0, chart=chart, wav=wav, spectrogram=spec)
+                  f0=args.f0, chart=chart, wav=wav, spectrogram=spec, targets=args.targets, area_scale=args.area_scale,
+                  area_cap=args.area_cap, contact=args.contact)
     from ..errors import SimulationError
 
     try:

@@ -116,12 +116,18 @@ class SkinSections:
 class AreaTarget(Target):
     """The area (m²) of plane ``plane`` of ``sections`` (:class:`SkinSections`) following ``trajectory``:
     a :class:`~warpskin.dynamics.targets.Trajectory` of (k, 1) areas, or ``(times (k,), areas (k,))``, or one
-    area. One row (m², m²/s); ``weight`` as the module docstring says."""
+    area. One row (m², m²/s); ``weight`` as the module docstring says.
+
+    ``log=True`` tracks ln(A / 1 m²) instead: the row is (1/A) dA/dt (1/s, dimensionless value), so every
+    plane's error counts relative to its area (a formant's shift is a sum of the planes' relative area
+    changes weighted by its sensitivity function: δF/F = Σ S_k δA_k/A_k, Fant 1960), the knots are
+    interpolated geometrically, and the reported error |ln A − ln A*| is dimensionless."""
 
     kind = "area"
     dim = 1
 
-    def __init__(self, sections: SkinSections, plane: int, trajectory, weight: float = 1.0, name: str = ""):
+    def __init__(self, sections: SkinSections, plane: int, trajectory, weight: float = 1.0, name: str = "",
+                 log: bool = False):
         if not isinstance(sections, SkinSections):
             raise InputError(f"area target: sections must be SkinSections, got {type(sections).__name__}")
         self.sections = sections
@@ -139,7 +145,15 @@ class AreaTarget(Target):
         if (vals <= 0).any():
             k = int(np.argmax(vals.reshape(-1) <= 0))
             raise InputError(f"area target {name or p}: knot {k} has area {vals.reshape(-1)[k]:.3g} m² (must be > 0)")
-        super().__init__(trajectory, weight, name or f"{self.skin_name} plane {p} area")
+        self.log = bool(log)
+        if self.log:
+            trajectory = Trajectory(trajectory.times, np.log(vals))
+        super().__init__(trajectory, weight, name or f"{self.skin_name} plane {p} {'log-' if self.log else ''}area")
+
+    def target_area(self, t: float) -> float:
+        """The target area (m²) at time t (s)."""
+        v = float(self.trajectory.at(t)[0])
+        return float(np.exp(v)) if self.log else v
 
     def check(self, model, skins=None):
         skins = skins or {}
@@ -151,15 +165,19 @@ class AreaTarget(Target):
                              f"(skins: {', '.join(skins) or 'none'})")
 
     def position(self, x, body_q, skin_points=None):
-        return self.sections.areas(x, body_q)[self.plane: self.plane + 1]
+        a = self.sections.areas(x, body_q)[self.plane: self.plane + 1]
+        return np.log(a) if self.log else a
 
     def jacobian(self, x, body_q, ndof):
-        return self.sections.jacobian(x, body_q, ndof)[self.plane]
+        row = self.sections.jacobian(x, body_q, ndof)[self.plane]
+        if self.log:
+            row = row / float(self.sections.areas(x, body_q)[self.plane])
+        return row
 
 
-def area_targets(sections: SkinSections, times, areas, *, weights=None, planes=None) -> list[AreaTarget]:
+def area_targets(sections: SkinSections, times, areas, *, weights=None, planes=None, log: bool = False) -> list[AreaTarget]:
     """One :class:`AreaTarget` per plane: ``areas`` (k, P) m² at knot ``times`` (k,) s (columns: the planes
-    ``planes``, default all of the sections'), ``weights`` (P,) (default ones)."""
+    ``planes``, default all of the sections'), ``weights`` (P,) (default ones), ``log`` as AreaTarget."""
     planes = list(range(len(sections))) if planes is None else [int(p) for p in planes]
     A = np.asarray(areas, dtype=np.float64)
     t = np.asarray(times, dtype=np.float64)
@@ -168,4 +186,5 @@ def area_targets(sections: SkinSections, times, areas, *, weights=None, planes=N
     w = np.ones(len(planes)) if weights is None else np.asarray(weights, dtype=np.float64).reshape(-1)
     if w.shape != (len(planes),):
         raise InputError(f"area targets: {w.size} weights for {len(planes)} planes")
-    return [AreaTarget(sections, p, Trajectory(t, A[:, j: j + 1]), weight=float(w[j])) for j, p in enumerate(planes)]
+    return [AreaTarget(sections, p, Trajectory(t, A[:, j: j + 1]), weight=float(w[j]), log=log)
+            for j, p in enumerate(planes)]

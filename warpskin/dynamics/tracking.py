@@ -6,8 +6,9 @@ minimise (a bounded least-squares problem)
 
     ½ ‖W_t (v̄ − H a)‖²  +  ½ w_a Σ_j r_j a_j²  +  ½ w_d Σ_j r_j (a_j − a_prev,j)²
 
-* **H** (3T × m, m/s per unit excitation): the tracked points' velocities after the implicit step per
-  unit excitation, **through the step itself**. The controller is called by the solver's
+* **H** (R × m, m/s per unit excitation): the tracked points' velocities after the implicit step per
+  unit excitation, **through the step itself**; R = Σ of the targets' ``dim`` rows (3 per point; 1 per
+  :class:`~warpskin.dynamics.area_targets.AreaTarget`, a section area's rate in m²/s, or 1/s for ln A). The controller is called by the solver's
   ``step_hook`` once the step's system A is assembled and factorised; column j is
   H_j = J P (solve(Pᵀ h F_j) − solve(0)) — one back-substitution per exciter with the step's own
   factorisation — where F_j = ∂f/∂a_j (ndof,) N is the generalised force of exciter j at the step's
