@@ -187,7 +187,7 @@ class Vowels(Scene):
         "targets": Param("nodes", help="what the controller tracks: 'nodes' (six tongue nodes moved by vowel_targets) "
                                        "or 'area' (the 20 planes' areas, Fant's mapped by arc length: vowel_areas)"),
         "area_scale": Param("log", help="area targets: 'log' (track ln A: relative errors) or 'linear' (A in m²)"),
-        "area_planes": Param("2-16", help="area targets: the planes tracked (lips = 0 … 19; comma list or ranges a-b)"),
+        "area_planes": Param("1-19", help="area targets: the planes tracked (lips = 0 … 19; comma list or ranges a-b)"),
         "area_cap": Param("gap", help="area targets: 'gap' (each plane's midsagittal gap changes by at most max_move "
                                       "under Heinz-Stevens' law, as the node targets) or 'none' (Fant's areas as they are)"),
         "nodes": Param(VOWEL_NODES, help="tracked midsagittal tongue-surface nodes (comma list)"),

@@ -34,6 +34,8 @@ def add_posture_commands(sub):
                             "themselves (area; docs/vowels.md) (default %(default)s)")
         p.add_argument("--area-scale", choices=("log", "linear"), default="log",
                        help="with --targets area: track ln A (relative errors) or A in m² (default %(default)s)")
+        p.add_argument("--area-planes", default="1-19",
+                       help="with --targets area: the planes tracked, lips = 0 … 19 (default %(default)s)")
         p.add_argument("--contact", action="store_true", help="tongue-maxilla contact solved with the step")
         p.add_argument("--area-cap", choices=("gap", "none"), default="gap",
                        help="with --targets area: cap each plane's gap change at 5 mm through Heinz-Stevens' law "
@@ -65,7 +67,8 @@ def cmd_postures(args) -> int:
     n = len([v for v in args.sequence.split(",") if v.strip()])
     params = dict(data=args.data, sequence=args.sequence, hold=args.hold, glide=args.glide, jaw_open_deg=args.jaw_open,
                   f0=args.f0, chart=chart, wav=wav, spectrogram=spec, targets=args.targets, area_scale=args.area_scale,
-                  area_cap=args.area_cap, contact=args.contact)
+                  area_cap=args.area_cap, contact=args.contact,
+                  area_planes=args.area_planes)
     from ..errors import SimulationError
 
     try:
