@@ -198,3 +198,30 @@ def test_log_area_target_tracks_relative_errors(wp):
         As[log] = sec.areas(st.node_q, st.body_q)[0]
         assert As[log] == pytest.approx(tg[0].target_area(st.time), rel=1e-5 if log else 1e-9)
     assert Hs[True] == pytest.approx(Hs[False] / As[True], rel=0.02)
+
+
+def test_area_jacobian_on_the_airway_skin_matches_central_differences(wp, airway_data):
+    # the ArtiSynth airway skin at rest: planes with open contours (closed by their chord) and islands;
+    # 60 random coordinates of cut-edge vertices, central differences of the float64 areas
+    from warpskin.acoustics.area_jacobian import section_area_gradients
+    from warpskin.acoustics.areas import AreaFunctionTracker
+    from warpskin.io.artisynth import airway_centreline
+    from warpskin.io.trimesh import read_obj
+
+    skin = read_obj(airway_data / "airway" / "badinairwaylips_morphed_n.obj")
+    P = np.asarray(skin.points, dtype=np.float64)
+    tr = AreaFunctionTracker(skin.faces, len(P), airway_centreline())
+    af = tr.update(P)
+    assert sum(r.n_open for r in af.regions) > 0  # open contours are part of the test
+    areas, D = section_area_gradients(P, tr, af)
+    np.testing.assert_allclose(areas, af.areas, rtol=1e-4)  # float64 vs the float32 kernel
+    cols = np.random.default_rng(0).choice(np.unique(D.indices), 60, replace=False)
+    eps = 1e-8
+    fd = np.zeros((len(areas), len(cols)))
+    for j, c in enumerate(cols):
+        for s in (1, -1):
+            Q = P.copy().ravel()
+            Q[c] += s * eps
+            Q = Q.reshape(-1, 3)
+            fd[:, j] += s * section_area_gradients(Q, tr, tr.update(Q))[0] / (2 * eps)
+    np.testing.assert_allclose(D[:, cols].toarray(), fd, atol=1e-7 * np.abs(fd).max(), rtol=1e-5)
