@@ -294,3 +294,24 @@ def test_skin_voice_smooth_interpolation_has_no_wall_click(wp):
     assert jumps["smooth"] < 0.7 * jumps["linear"], jumps
     with pytest.raises(InputError, match="interpolation must be"):
         SkinVoice(faces, len(pts), line, interpolation="cubic")
+
+
+def test_area_hint_keeps_the_lumen_when_the_centre_falls_outside_it():
+    # a C-shaped lumen (open: closed by its chord) whose chord-closed polygon does not contain the point
+    # the region is looked for around, and a 1 mm² fragment next to that point. Without a hint the
+    # nearest contour is the fragment; with the previous region's area as the hint, the lumen.
+    from warpskin.acoustics.contours import Contour, polygon_signed_area, region_area
+
+    th = np.linspace(0.3, 2 * np.pi - 0.3, 60)
+    outer = np.c_[0.01 * np.cos(th), 0.01 * np.sin(th)]
+    inner = np.c_[0.006 * np.cos(th[::-1]), 0.006 * np.sin(th[::-1])]
+    c_shape = np.vstack([outer, inner])
+    frag = np.array([[0.0075, -0.0005], [0.0085, -0.0005], [0.0085, 0.0005], [0.0075, 0.0005]])
+    cs = [Contour(c_shape, closed=False), Contour(frag, closed=True)]
+    centre = np.array([0.0072, 0.0])  # in the C's mouth: inside neither polygon
+    A_lumen = abs(polygon_signed_area(c_shape))
+    assert region_area(cs, centre=centre).area == pytest.approx(1e-6)
+    r = region_area(cs, centre=centre, area_hint=0.9 * A_lumen)
+    assert r.area == pytest.approx(A_lumen) and r.members == ((0, 1),)
+    # a hint no contour is near (a real change of more than 4x) falls back to the plain rule
+    assert region_area(cs, centre=centre, area_hint=100 * A_lumen).area == pytest.approx(1e-6)

@@ -240,7 +240,11 @@ class AreaFunctionTracker:
     (in that plane) instead of around the centreline point. A lumen moves continuously, so the region
     follows it instead of jumping to another contour that comes to enclose the fixed centreline point (on
     the vowels' lip plane, the face patch's open boundary closed by a chord: 76 → 665 → 771 → 75 mm² in
-    three frames, a click in the sound). Needs ``recentre=0`` (fixed planes).
+    three frames, a click in the sound). And the region's outer contour is looked for only among the contours
+    whose area is within 4× of the previous frame's region, when any is (:func:`.contours.region_area`'s
+    ``area_hint``): on the vowels' plane 19, at the mesh's open hypopharynx cut, the lumen's contour opens
+    and its chord-closed polygon stops enclosing the followed centroid, and the region jumped from the
+    224 mm² lumen to a 0.6 mm² fragment next to it, kept for the rest of the run. Needs ``recentre=0`` (fixed planes).
     """
 
     def __init__(
@@ -270,6 +274,7 @@ class AreaFunctionTracker:
             raise InputError("follow=True needs recentre=0 (it follows regions on fixed planes)")
         self.follow = bool(follow)
         self._centres = None  # (P, 2) in-plane points the regions are looked for around (follow)
+        self._areas = None  # (P,) the previous regions' areas (follow: the next region's area hint)
         self.lateral = lateral
         self.n_planes = int(n_planes)
         self.centreline = check_centreline(centreline)
@@ -281,14 +286,16 @@ class AreaFunctionTracker:
         #: the last update's contours per plane (the regions' ``members`` index them)
         self.contours = cs
         centres = self._centres if self._centres is not None else np.zeros((len(cs), 2))
+        hints = self._areas if self._areas is not None else [None] * len(cs)
         regions = [
             region_area(c, centre=centres[i], rectangle=self.rectangle, open_contours=self.open_contours,
-                        mode=self.mode)
+                        mode=self.mode, area_hint=hints[i])
             for i, c in enumerate(cs)
         ]
         if self.follow:
             self._centres = np.array([r.centroid if r.status != "miss" else centres[i]
                                       for i, r in enumerate(regions)])
+            self._areas = [r.area if r.status != "miss" else hints[i] for i, r in enumerate(regions)]
         return regions
 
     def update(self, points) -> AreaFunction:

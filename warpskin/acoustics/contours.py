@@ -183,8 +183,14 @@ def region_area(
     rectangle=None,
     open_contours: str = "close",
     mode: str = "enclosing",
+    area_hint: float | None = None,
+    max_ratio: float = 4.0,
 ) -> Region:
     """Area (m²) of the section region around ``centre`` (2,) from a plane's contours.
+
+    ``area_hint`` (m², mode 'enclosing'): the area of this plane's region a moment ago (the area
+    tracker's ``follow``). A lumen's area changes continuously, so the outer contour is looked for only
+    among contours whose area is within a factor ``max_ratio`` of it, when any is; otherwise among all.
 
     mode 'enclosing': the innermost closed contour containing ``centre``, minus the contours directly
     inside it (islands such as the epiglottis); if no contour contains the point, the nearest one
@@ -210,7 +216,11 @@ def region_area(
         for j in range(k):
             if i != j and areas[i] > areas[j] and point_in_polygon(polys[j][0], polys[i]):
                 contains[i, j] = True
-    around = [i for i in range(k) if point_in_polygon(centre, polys[i])]
+    cand = list(range(k))
+    if area_hint is not None and area_hint > 0:
+        near = [i for i in cand if area_hint / max_ratio <= areas[i] <= area_hint * max_ratio]
+        cand = near or cand
+    around = [i for i in cand if point_in_polygon(centre, polys[i])]
     status = "enclosing"
     if around:
         outer = min(around, key=lambda i: areas[i])
@@ -218,8 +228,8 @@ def region_area(
         status = "nearest"
         dist = [np.min(np.linalg.norm(p - centre, axis=1)) for p in polys]
         # prefer contours that are not islands of another one
-        top = [i for i in range(k) if not contains[:, i].any()]
-        outer = min(top or range(k), key=lambda i: dist[i])
+        top = [i for i in cand if not contains[:, i].any()]
+        outer = min(top or cand, key=lambda i: dist[i])
     # islands: polygons inside ``outer`` with no polygon in between
     inside = np.nonzero(contains[outer])[0]
     islands = [j for j in inside if not any(contains[m, j] for m in inside if m != j)]
