@@ -56,6 +56,8 @@ class Airway(Scene):
                         help="the soft palate as a kinematic skin master (AirwaySkinDemo), or left out"),
         "palate_curve": Param("", help="ArtiSynth probe file of the soft palate's blend b(t) (default: 1, 0, 1 at 0, 0.5, 1 s)"),
         "smoothing": Param(0.0, unit="m", range=(0.0, None), help="diffuse the skin weights over the skin by this length (0: ArtiSynth's weights)"),
+        "start": Param("artisynth", choices=("artisynth", "rest"),
+                       help="the tongue at t = 0: ArtiSynth's (jaw and hyoid nodes where its attachments put them) or all at rest"),
     }
     duration = 0.5
     dt = 0.01
@@ -92,7 +94,7 @@ class Airway(Scene):
         # factorisation exactly (or refactorises with PARDISO, cheaper), see ImplicitEulerSolver
         self.solver = CoupledSolver(self.model, skins=[self.skin], prescribed=ua.prescribed, refactor_every=10,
                                     integrator=TONGUE_INTEGRATOR)
-        self.state = ua.state()
+        self.state = ua.state(start=self.p["start"])
         self.control = self.model.control()
         self.rigid = ua.frames
         self.voice = SkinVoice(skin_mesh.faces, len(skin_mesh.points), airway_centreline(), lips_first=True)

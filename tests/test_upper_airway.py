@@ -190,6 +190,23 @@ def test_the_soft_palate_moves_the_skin_and_starts_down(upper):
     assert self_crossings(ua.skin_mesh.points, ua.skin_mesh.faces) == 1
 
 
+def test_artisynth_start_moves_only_the_attached_tongue_nodes(upper):
+    """start='artisynth': the 59 jaw + 56 hyoid tongue nodes where ArtiSynth's attachments put them
+    (at most 0.74 mm off rest), every other node (tongue and soft palate) as in the rest start."""
+    from warpskin.dynamics.tongue import artisynth_initial_positions
+    from warpskin.errors import InputError
+
+    ua = upper
+    sr, sa = ua.state(), ua.state(start="artisynth")
+    d = np.linalg.norm(sa.node_q - sr.node_q, axis=1)
+    assert (d > 1e-9).sum() == 59 + 56 and 0.7e-3 < d.max() < 0.8e-3
+    n = len(ua.tongue.tongue.rest_points)
+    np.testing.assert_allclose(sa.node_q[:n], artisynth_initial_positions(ua.tongue.tongue), atol=0)
+    np.testing.assert_array_equal(sa.node_q[ua.palate_nodes], sr.node_q[ua.palate_nodes])
+    with pytest.raises(InputError, match="start"):
+        ua.state(start="posture")
+
+
 def test_docs_airway_example_runs(wp, airway_data, monkeypatch):
     import re
     from pathlib import Path
