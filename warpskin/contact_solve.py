@@ -105,6 +105,15 @@ class ContactLCP:
         if not len(R):
             return
         Ds = 0.5 * (D + D.T)
+        if np.isfinite(Ds).all():
+            # a Cholesky factorisation of Ds shifted by the tolerance exists iff no eigenvalue is below
+            # −1e-9 · scale (≈ 10× cheaper than the eigen-decomposition, which only a failure needs)
+            shift = 1e-9 * max(float(np.abs(np.diag(Ds)).max()), 1e-300)
+            try:
+                np.linalg.cholesky(Ds + shift * np.eye(len(R)))
+                return
+            except np.linalg.LinAlgError:
+                pass
         w, Z = np.linalg.eigh(Ds) if np.isfinite(Ds).all() else (np.array([-np.inf]), np.eye(len(R))[:, :1])
         scale = max(float(np.abs(w).max()) if np.isfinite(w).all() else 0.0, 1e-300)
         if w[0] >= -1e-9 * scale:
