@@ -498,3 +498,20 @@ def test_contact_detection_finds_every_point_within_the_margin_or_inside(wp):
         o = np.argsort(v)
         np.testing.assert_array_equal(v[o], want)
         np.testing.assert_allclose(arrs[5].numpy()[:n][o], np.where(inside, -d, d)[want], atol=1e-6)
+
+
+def test_contact_definiteness_check_accepts_singular_psd_and_names_a_negative_eigenvalue():
+    """The working set's D = N A⁻¹ Nᵀ: positive semi-definite (two identical rows: singular) passes the
+    shifted-Cholesky test; one eigenvalue below −1e-9·scale raises, naming the row."""
+    from types import SimpleNamespace
+
+    from warpskin.contact_solve import ContactLCP
+    from warpskin.errors import SimulationError
+
+    me = SimpleNamespace(explain=None)
+    n = np.array([[1.0, 2.0, 0.5]])
+    D = np.vstack([n, n, [[0.0, 1.0, -1.0]]]) @ np.vstack([n, n, [[0.0, 1.0, -1.0]]]).T  # rank 2, PSD
+    ContactLCP._check_definite(me, np.arange(3), np.zeros((3, 3)), D)
+    Dbad = D - 1e-6 * np.trace(D) * np.eye(3)
+    with pytest.raises(SimulationError, match="eigenvalue .* < 0"):
+        ContactLCP._check_definite(me, np.array([4, 7, 9]), np.zeros((3, 3)), Dbad)
