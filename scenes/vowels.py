@@ -495,6 +495,10 @@ class Vowels(Scene):
             capped = [i["plane"] for i in info if i["capped"]]
             if capped:
                 out[f"/{v}/ target areas capped (gap change at max_move)"] = capped
+        from warpskin.acoustics import tract_formants
+
+        out["rest tract F1-F3 transfer function (Hz)"] = [
+            round(f.frequency, 1) for f in tract_formants(self.rest_areas[::-1], self.voice.tracker.planes.length)][:3]
         out["tongue-maxilla contact"] = bool(self.p["contact"])
         out["tongue"] = (f"{self.solver.integrator} integrator, hard incompressibility on "
                          f"{int(sum(np.count_nonzero(c) for c in (self.model.element_incomp or [])))} elements")
@@ -515,10 +519,7 @@ class Vowels(Scene):
         if self.p["chart"] and self.results:
             from warpskin.acoustics.plots import plot_f1_f2
 
-            from warpskin.acoustics import tract_formants
-
-            rest = [f.frequency for f in tract_formants(self.rest_areas[::-1], self.voice.tracker.planes.length)][:2]
-            pts = {"rest tract (TF)": rest}
+            pts = {"rest tract (TF)": out["rest tract F1-F3 transfer function (Hz)"][:2]}
             pts.update({f"/{v}/ model (TF)": f["tf"][:2] for v, f in self.formants().items()})
             pts.update({f"/{v}/ model (closed-phase LPC)": f["cp"][:2] for v, f in self.formants().items()
                         if None not in f["cp"][:2]})

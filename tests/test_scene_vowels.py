@@ -129,3 +129,55 @@ def test_vowels_scene_tracks_the_area_function(wp, airway_data):
         run_scene("vowels", duration=0.01, params={"data": str(airway_data), "targets": "areas"})
     with pytest.raises(InputError, match="outside the planes 0..19"):
         run_scene("vowels", duration=0.01, params={"data": str(airway_data), "targets": "area", "area_planes": "2-20"})
+
+
+def _cli_run(argv, capsys):
+    from warpskin.cli import main
+
+    rc = main(argv)
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def test_speech_postures_keeps_the_vowels_that_held(wp, airway_data, tmp_path, capsys, monkeypatch):
+    # independent runs (the default; CI size: glide 0.05 s, hold 0.02 s): /u/'s run fails at its first step (the scene's step raising, as an
+    # inverted element does); /a/ is still measured, charted and tabled, /u/ is reported on one line, exit 1
+    import json
+
+    from warpskin import SimulationError
+    from warpskin.scenes.vowels import Vowels
+
+    step = Vowels.step
+
+    def failing(self, dt):  # fails on the first step of /u/'s glide (independent run or the continuous one)
+        self._n = getattr(self, "_n", 0) + 1
+        if "u" in self.sequence and self._n * dt > self.sequence.index("u") * self.period + 1e-9:
+            raise SimulationError("step 0: hex element 330 (nodes [1, 2]) is inverted or invalid (min det F = -0.01)")
+        step(self, dt)
+
+    monkeypatch.setattr(Vowels, "step", failing)
+    chart = tmp_path / "c.png"
+    argv = ["speech", "postures", "--data", str(airway_data), "--sequence", "a,u", "--hold", "0.02", "--glide",
+            "0.05", "--chart", str(chart)]
+    rc, out, err = _cli_run(argv + ["--json"], capsys)
+    assert rc == 1
+    s = json.loads(out)
+    assert list(s["vowels"]) == ["a"] and list(s["formants"]) == ["a"]
+    tf = s["formants"]["a"]["tf"]
+    assert len(tf) == 3 and tf[0] < tf[1] < tf[2]
+    assert s["vowels"]["a"]["/a/ F1-F3 transfer function (Hz)"] == tf
+    (f,) = s["failed"]
+    assert f["vowel"] == "u" and f["element"] == "hex element 330" and f["time"] == pytest.approx(0.005)
+    lines = [ln for ln in err.splitlines() if "/u/ failed" in ln]
+    assert len(lines) == 1 and "t = 0.005 s" in lines[0] and "hex element 330" in lines[0] and "min det F" in lines[0]
+    assert chart.stat().st_size > 1000 and not list(tmp_path.glob("*.tmp*"))
+    # the normal path: every vowel held, exit 0, the table row printed
+    chart.unlink()
+    rc, out, err = _cli_run(argv[:5] + ["a"] + argv[6:], capsys)
+    assert rc == 0 and "failed" not in err
+    assert "  /a/ | " in out and chart.stat().st_size > 1000
+    # --no-independent keeps the one continuous run: the failure stops it and is the command's error (exit 2
+    # through the CLI's error path, SimulationError being a WarpskinError), with /a/'s partial summary printed
+    rc, out, err = _cli_run(argv + ["--no-independent"], capsys)
+    assert rc == 2 and "error: scene vowels stopped at step" in err and "hex element 330" in err
+    assert "/a/ F1-F3 transfer function (Hz)" in out and "/u/ failed" not in err

@@ -1,7 +1,7 @@
 """``warpskin speech postures`` and ``warpskin speech transition``: the paper's Fig. 6 from the model.
 
 Both run the ``vowels`` scene (:mod:`warpskin.scenes.vowels`; needs the ArtiSynth airway data):
-``postures`` holds each vowel long enough to measure it and draws the F1–F2 chart of the simulated
+``postures`` holds each vowel (by default each as its own run from rest, :mod:`.postures_runs`) long enough to measure it and draws the F1–F2 chart of the simulated
 vowels against the adult-male ranges; ``transition`` glides through the vowels and writes the sound
 and its spectrogram with closed-phase formant tracks. Either prints F1–F3 per vowel and the tracking residual.
 """
@@ -46,6 +46,13 @@ def add_posture_commands(sub):
         p.add_argument("--spectrogram", help="spectrogram PNG" + (" (default iua_spectrogram.png)" if trans else ""))
         p.add_argument("--out", help="also record the run to this USD file")
         p.add_argument("--json", action="store_true", help="print the summary as JSON")
+        if post:
+            import argparse
+
+            p.add_argument("--independent", action=argparse.BooleanOptionalAction, default=True,
+                           help="hold each vowel as its own run from rest: a vowel that fails is reported on one line "
+                                "and left off the chart and table, the others still written; exit 1 if any failed "
+                                "(--no-independent: one continuous run through the sequence) (default on)")
         p.set_defaults(func=cmd_postures, speech_mode=name)
 
 
@@ -71,6 +78,10 @@ def cmd_postures(args) -> int:
                   area_planes=args.area_planes)
     from ..errors import SimulationError
 
+    if getattr(args, "independent", False):
+        from .postures_runs import run_independent
+
+        return run_independent(args, params, chart)
     try:
         res = run_scene("vowels", out=args.out, duration=n * (args.hold + args.glide), params=params)
     except SimulationError as exc:  # say what was measured before the model failed, then fail
