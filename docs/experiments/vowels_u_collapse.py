@@ -39,6 +39,9 @@ def main():
     ap.add_argument("--freeze", type=float, default=0.0, help="with --replay: excitations held at their value at this "
                                                              "time (s) from then on, for --steps steps in all")
     ap.add_argument("--steps", type=int, default=0, help="with --replay --freeze: steps in all")
+    ap.add_argument("--theta", type=float, default=0.0, help="diagnostic: the integrator's θ (0.5 trapezoidal, the "
+                                                            "scene's; 1 backward Euler); 0 keeps the scene's")
+    ap.add_argument("--beta-scale", type=float, default=1.0, help="diagnostic: the FEM Rayleigh β × this")
     a = ap.parse_args()
 
     from warpskin import SimulationError
@@ -48,6 +51,11 @@ def main():
     m, tr, st = sc.model, sc.tracker, sc.state
     es = m.element_sets[0]
     sc.solver.newton_iterations = a.newton
+    if a.theta:
+        sc.solver.theta = a.theta
+    if a.beta_scale != 1.0:
+        for key in list(sc.solver._beta_trip):
+            sc.solver._beta_trip[key] = sc.solver._beta_trip[key] * a.beta_scale
     replay = None
     if a.replay:
         with open(a.replay) as f:
@@ -93,8 +101,8 @@ def main():
                    min_detF={int(e): round(float(jm[e]), 3) for e in worst},
                    speed_mm_s=[int(np.argmax(spd)), round(1e3 * float(spd.max()), 1), round(1e3 * float(np.median(spd)), 2)],
                    dx_dt_mm_s=[int(np.argmax(dxs)), round(1e3 * float(dxs.max()), 1)])
+        areas = np.asarray(sc.voice.areas(st.skin_points["airway"]), dtype=np.float64)  # every step: follow's continuity
         if a.targets == "area":
-            areas = np.asarray(sc.voice.areas(st.skin_points["airway"]), dtype=np.float64)
             ratio = areas / sc.area_goal[a.vowel]
             row["ln_ratio"] = [round(float(np.log(ratio[i])), 2) for i in sc.area_planes]
         if a.contact:
@@ -105,9 +113,16 @@ def main():
         print(json.dumps(row), flush=True)
     wall = time.perf_counter() - t0
     out = dict(vowel=a.vowel, targets=a.targets, contact=a.contact, hold=a.hold, glide=a.glide, wall_s=round(wall, 1),
-               newton=a.newton, replay=a.replay, zero=a.zero, failed=failed, steps=log,
+               newton=a.newton, theta=a.theta or sc.solver.theta, beta_scale=a.beta_scale, replay=a.replay, zero=a.zero, failed=failed, steps=log,
                history=[[float(x) for x in h] for h in tr.history] + ([[float(x) for x in tr._ctx["a"]]] if failed
                                                                           and "a" in tr._ctx else []))
+    if not failed:  # the posture held: its transfer-function formants (lips-first areas reversed)
+        from warpskin.acoustics import tract_formants
+
+        A = areas
+        out["tf_Hz"] = [round(f.frequency, 1) for f in tract_formants(np.maximum(A[::-1], sc.voice.min_area),
+                                                                      sc.voice.tracker.planes.length)][:3]
+        print("TF", out["tf_Hz"])
     if failed:
         import re
 

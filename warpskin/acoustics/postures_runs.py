@@ -66,7 +66,7 @@ def run_independent(args, params: dict, chart: str) -> int:
         pts = {"rest tract (TF)": first["rest tract F1-F3 transfer function (Hz)"][:2]}
         pts.update({f"/{v}/ model (TF)": f["tf"][:2] for v, f in formants.items()})
         pts.update({f"/{v}/ model (closed-phase LPC)": f["cp"][:2] for v, f in formants.items() if None not in f["cp"][:2]})
-        plot_f1_f2(chart, pts, title="Simulated vowels (warpskin, each from rest) vs adult-male ranges")
+        plot_f1_f2(chart, pts, title="Simulated vowels, each from rest (warpskin)")
     if args.json:
         print(json.dumps(dict(vowels=held, failed=failed, formants=formants, chart=chart if held else None), indent=1))
     else:
