@@ -2,6 +2,8 @@
 
     .venv/bin/python docs/experiments/vowels_u_collapse.py [--targets nodes|area] [--contact] [--vowel u]
         [--hold 0.25] [--glide 0.1] [--json out.json]
+        diagnostics: [--theta 1] [--newton 3] [--beta-scale 0.5]
+                     [--replay out.json [--zero STY] [--smooth 4] [--freeze 0.08 --steps 60]]
 
 The ``vowels`` scene at the ``speech postures`` defaults (``sequence=<vowel>``), stepped by hand. Each step
 logs: the excitations (> 0.005), the exciters at their upper bound (1 or the jump limit), the target
@@ -11,14 +13,16 @@ and the contact count and force when contact is on. When the step fails (an inve
 failing element is described at the last good step: its min det F history, whether it is in any bundle's
 element list and its stiffening factor (1 + 9 a), the fascicle ends (constant-force fibre ends) at its
 nodes per bundle, the fibre (line-muscle) forces on its nodes per exciter (``exciter_force_columns`` ×
-excitation), gravity, and the contact forces on its nodes.
+excitation), its nodes' weight, their speeds, and (with contact) the contact count and total force.
+Each step also logs the fastest node (speed and |Δx|/h) and the median speed. With no failure it prints
+the posture's transfer-function F1–F3 (the areas are updated every step, as the area tracker's ``follow``
+needs). Results of session 7 are in docs/vowels.md ("What differs from the paper").
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import math
 import time
 
 import numpy as np
