@@ -80,7 +80,7 @@ def main():
     log, jhist = [], []
     failed = None
     t0 = time.perf_counter()
-    q_prev = st.node_q.copy()
+    q_prev, v_prev = st.node_q.copy(), st.node_qd.copy()
     for k in range(n_steps if replay is None else min(n_steps, len(replay))):
         try:
             if replay is None:
@@ -96,15 +96,19 @@ def main():
         err = np.asarray(tr.errors[-1])
         worst = np.argsort(jm)[:5]
         spd = np.linalg.norm(st.node_qd, axis=1)
+        fast = int(np.argmax(spd))  # does the fastest node's velocity reverse from the step before (ringing)?
+        cos_prev = float(st.node_qd[fast] @ v_prev[fast] / (spd[fast] * np.linalg.norm(v_prev[fast]) + 1e-30))
+        v_prev = st.node_qd.copy()
         dxs = np.linalg.norm(st.node_q - q_prev, axis=1) / dt
-        q_prev = st.node_q.copy()
+        q_prev, v_prev = st.node_q.copy(), st.node_qd.copy()
         row = dict(t=round((k + 1) * dt, 4),
                    excitations={n: round(float(x), 3) for n, x in zip(names, u) if x > 0.005},
                    at_upper=list(tr.last.get("at_upper", [])),
                    residual=[round(1e3 * float(e), 2) for e in err] if a.targets == "nodes" else None,
                    min_detF={int(e): round(float(jm[e]), 3) for e in worst},
                    speed_mm_s=[int(np.argmax(spd)), round(1e3 * float(spd.max()), 1), round(1e3 * float(np.median(spd)), 2)],
-                   dx_dt_mm_s=[int(np.argmax(dxs)), round(1e3 * float(dxs.max()), 1)])
+                   dx_dt_mm_s=[int(np.argmax(dxs)), round(1e3 * float(dxs.max()), 1)],
+                   fastest_cos_prev=round(cos_prev, 2))
         areas = np.asarray(sc.voice.areas(st.skin_points["airway"]), dtype=np.float64)  # every step: follow's continuity
         if a.targets == "area":
             ratio = areas / sc.area_goal[a.vowel]
