@@ -128,3 +128,37 @@ def test_without_pardiso_auto_is_superlu(wp, monkeypatch):
     sv.step(s, s, c, 0.005)
     assert sv._kkt_backend() == "superlu" and sv.kkt_analyses == 0
     assert np.abs(s.node_q - m.node_rest).max() > 0  # it moved under gravity
+
+
+def test_a_stalled_refinement_falls_back_to_superlu_and_stays_exact():
+    """A right-hand side whose PARDISO refinement stalls above the tolerance (here a factor that is 50 %
+    off, so 4 refinement steps leave 6e-2) is solved with this step's SuperLU factorisation instead;
+    without a fallback it is a clear error naming both solvers."""
+    from types import SimpleNamespace
+
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
+    from warpskin.dynamics.linear_solve import _CheckedPardiso
+    from warpskin.errors import SimulationError
+
+    rng = np.random.default_rng(3)
+    A = sp.random(40, 40, density=0.2, random_state=4)
+    K = (A @ A.T + 40 * sp.identity(40)).tocsc()
+
+    class HalfLDL:
+        perturbed = 0
+
+        def solve(self, b):
+            return 0.5 * spla.spsolve(K, b)
+
+    cache = SimpleNamespace(factor=lambda K_: (HalfLDL(), K_))
+    b = rng.standard_normal(40)
+    calls = []
+    f = _CheckedPardiso(cache, K, 1e-10, fallback=lambda: calls.append(1) or (spla.splu(K), False))
+    x = f.solve(b)
+    assert calls == [1] and np.linalg.norm(K @ x - b) <= 1e-10 * np.linalg.norm(b)
+    f.solve(rng.standard_normal((40, 3)))  # several right-hand sides; the SuperLU factor is made once
+    assert calls == [1]
+    with pytest.raises(SimulationError, match="did not converge .* with PARDISO and with SuperLU"):
+        _CheckedPardiso(cache, K, 1e-10, fallback=lambda: (SimpleNamespace(solve=lambda r: 0.5 * spla.spsolve(K, r)), False)).solve(b)

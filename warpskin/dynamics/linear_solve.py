@@ -93,10 +93,13 @@ class _CheckedPardiso:
     SimulationError. The handle holds one matrix's factorisation at a time; a solve with an older step's
     object refactorises it for that step's K (a StepSystem kept past its step stays exact)."""
 
-    def __init__(self, cache, K, rtol):
+    def __init__(self, cache, K, rtol, fallback=None):
         self.cache, self.rtol = cache, rtol
         self.ldl, self.K = cache.factor(K)
         cache.owner = self
+        #: () -> (factor with .solve, refine): the SuperLU factorisation of K, used for a right-hand side whose
+        #: refinement stalls above rtol (an ill-conditioned step); made once, when first needed
+        self.fallback, self._lu = fallback, None
 
     def raw_solve(self, b):
         """K⁻¹ b from the factorisation alone (no residual check): a preconditioner."""
@@ -120,8 +123,20 @@ class _CheckedPardiso:
         bad = float(np.max(np.linalg.norm(b - self.K @ x, axis=0) / np.where(nb > 0, nb, 1.0)))
         if bad <= self.rtol:
             return x
-        raise SimulationError(f"the PARDISO KKT solve did not converge (relative residual {bad:.3g} > {self.rtol:g} "
-                              f"after refinement; {ldl.perturbed} perturbed pivots): use kkt_backend='superlu'")
+        if self.fallback is not None:  # refinement stalled: this step's SuperLU factorisation, refined
+            if self._lu is None:
+                self._lu = self.fallback()
+            lu, _ = self._lu
+            y = _lu_solve(lu, b)
+            for _ in range(3):
+                y += _lu_solve(lu, b - self.K @ y)
+            bad2 = float(np.max(np.linalg.norm(b - self.K @ y, axis=0) / np.where(nb > 0, nb, 1.0)))
+            if bad2 <= max(self.rtol, 1e-9):  # the SuperLU path's own acceptance (LinearSolveMixin._superlu_kkt)
+                return y
+            bad = min(bad, bad2)
+        raise SimulationError(f"the KKT solve did not converge (relative residual {bad:.3g} > {self.rtol:g} after "
+                              f"refinement with PARDISO and with SuperLU; {ldl.perturbed} perturbed pivots): the step's "
+                              "matrix is too ill-conditioned (a near-singular element or contact)")
 
 
 class LinearSolveMixin:
@@ -197,6 +212,12 @@ class LinearSolveMixin:
             except RuntimeError as e:
                 raise SimulationError(f"the step's KKT system ({self.nred} dofs, {nc} constraints) is singular "
                                       f"({e}): redundant joint constraints") from e
+        return self._superlu_kkt(K, nc)
+
+    def _superlu_kkt(self, K, nc):
+        """SuperLU factorisation of a KKT matrix with hard incompressibility → (factor, refine): symmetric mode,
+        MMD ordering and no pivoting (quasi-definite with the −εI block) if a probe solve refines to 1e-9,
+        else partial pivoting."""
         try:
             lu = spla.splu(K, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
             probe = np.random.default_rng(0).standard_normal(K.shape[0])
@@ -224,7 +245,10 @@ class LinearSolveMixin:
             cache = self._pardiso_kkt_cache = SymmetricFactorCache(mtype=-2, threads=self.pardiso_threads,
                                                                    constraints_from=self.nred)
         try:
-            return _CheckedPardiso(cache, K, min(self.kkt_rtol, 1e-10))
+            def fallback():
+                self.kkt_fallbacks = getattr(self, "kkt_fallbacks", 0) + 1
+                return self._superlu_kkt(K, nc)
+            return _CheckedPardiso(cache, K, min(self.kkt_rtol, 1e-10), fallback=fallback)
         except SimulationError as e:
             raise SimulationError(f"the step's KKT system ({self.nred} dofs, {nc} constraints): {e}") from e
 
