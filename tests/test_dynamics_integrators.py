@@ -54,6 +54,43 @@ def test_convergence_orders(wp):
         assert np.all(np.abs(rates - order) < 0.15), (integrator, rates)
 
 
+
+def _one_step_map(integrator, k, c, h):
+    """The solver's one-step map (x, v) → (x', v') of a body on a damped spring (k N/m, c N s/m), measured from
+    two independent starts (the system is linear, so one linearised solve is exact)."""
+    cols = []
+    for x0, v0 in ((1e-4, 0.0), (0.0, 1e-2)):
+        b = ModelBuilder(gravity=(0.0, 0.0, 0.0))
+        body = b.add_body(mass=MASS, inertia=np.eye(3) * 1e-3, position=(0.1 + x0, 0.0, 0.0))
+        b.add_spring(b.point("body", body), b.point("world", local=(0.0, 0.0, 0.0)), stiffness=k, rest_length=0.1,
+                     damping=c)
+        model = b.finalize("cpu", scalar="float64")
+        s, ctl = model.state(), model.control()
+        s.body_qd[0, 0] = v0
+        ImplicitEulerSolver(model, integrator=integrator).step(s, s, ctl, h)
+        cols.append([(s.body_q[0, 0] - 0.1) / (x0 or 1.0) if x0 else (s.body_q[0, 0] - 0.1) / v0,
+                     s.body_qd[0, 0] / (x0 or 1.0) if x0 else s.body_qd[0, 0] / v0])
+    return np.array(cols).T
+
+
+def test_trapezoidal_does_not_damp_stiff_heavily_damped_modes(wp):
+    """On a stiff, heavily damped mode the trapezoidal rule's amplification factor tends to −1 (the mode rings
+    at the Nyquist frequency, undamped), backward Euler's to 0: the solver's own step against the analytic
+    θ-method maps R = (I − θhA)⁻¹ (I + (1 − θ)hA) of x' = v, m v' = −k x − c v. Why the tongue's soft-tip
+    modes (Rayleigh β K: stiffer means more damped) ring under ArtiSynth's Trapezoidal (docs/dynamics.md)."""
+    h, k, c = 0.005, 2e5, 2e4  # s, N/m, N s/m: h c/m = 200, h² k/m = 10, ζ = c / (2 √(k m)) ≈ 32
+    A = np.array([[0.0, 1.0], [-k / MASS, -c / MASS]])
+    for integrator, th in (("trapezoidal", 0.5), ("backward-euler", 1.0)):
+        R = _one_step_map(integrator, k, c, h)
+        exact = np.linalg.solve(np.eye(2) - th * h * A, np.eye(2) + (1 - th) * h * A)
+        assert np.allclose(R, exact, rtol=1e-8, atol=1e-12), (integrator, R, exact)
+        lam = np.sort(np.linalg.eigvals(R).real)
+        if integrator == "trapezoidal":
+            # fast mode (λ ≈ −c/m): (1 + hλ/2)/(1 − hλ/2) ≈ −0.99; the slow one (λ ≈ −k/c) is damped as it should be
+            assert -1.0 < lam[0] < -0.98 and 0.9 < lam[1] < 0.96, lam
+        else:
+            assert 0.0 < lam[0] < 0.01 and 0.9 < lam[1] < 0.96, lam
+
 def _fem_block():
     X, E = box_hex_mesh((2, 1, 1), (0.04, 0.02, 0.02))
     b = ModelBuilder(gravity=(0.0, 0.0, -9.81))
