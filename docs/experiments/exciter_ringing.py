@@ -73,6 +73,7 @@ def hold(tm, name, level, *, integrator="trapezoidal", dt=0.005, t_end=0.5, kkt_
     out["last_vmax"] = [r["vmax"] for r in last]
     out["vmax_growth"] = round(rows[-1]["vmax"] / max(rows[max(len(rows) - 6, 0)]["vmax"], 1e-30), 2) if rows else None
     out["min_detF_end"] = rows[-1]["min_detF"] if rows else None
+    out["tip_mm"] = [round(float(x), 1) for x in 1e3 * (s.node_q[919] - m.node_rest[919])]
     if status != "ok":
         out["element"] = elem
         out["message"] = msg
