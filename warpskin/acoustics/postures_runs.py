@@ -46,7 +46,9 @@ def run_independent(args, params: dict, chart: str) -> int:
     from ..io.atomic import check_writable
     from ..runner import run_scene
 
-    seq = list(dict.fromkeys(v.strip() for v in str(params["sequence"]).split(",") if v.strip()))
+    from warpskin.scenes.vowels import _parse_sequence
+
+    seq = list(dict.fromkeys(_parse_sequence(params["sequence"])))  # bad vowels refused before anything runs
     if chart:
         check_writable(chart)
     held, failed = {}, []
