@@ -285,6 +285,7 @@ def main(args) -> int:
         for case in args.cases:
             with_numpy = not args.no_numpy and V <= args.numpy_max
             rows.append(run_case(case, int(V), args.frames, device, args.repeat, with_numpy))
-            print(json.dumps(rows[-1]), file=sys.stderr, flush=True)  # progress: a timed-out run keeps its rows
+            if args.json:  # progress for machine runs: a run cut off by a time limit keeps its rows on stderr
+                print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
     print_results("skinning (4 influences per vertex)", rows, machine_info(device), as_json=args.json)
     return 0
