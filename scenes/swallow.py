@@ -310,11 +310,12 @@ class Swallow(Scene):
 
         pts = self.state.skin_points["lumen"]
         area = self.port.area(pts).area
-        whole, under = skin_crossings(pts, self.skin_faces)
+        dev = self.device  # the scene's device: on a GPU these meshes' BVHs and queries run there too
+        whole, under = skin_crossings(pts, self.skin_faces, device=dev)
         x = self.fluid.positions()
-        ins = points_inside(pts, self.lumen.container.faces, x)
+        ins = points_inside(pts, self.lumen.container.faces, x, device=dev)
         if "epiglottis" in self.skins:
-            ins &= ~points_inside(self.state.skin_points["epiglottis"], self.lumen.epiglottis.faces, x)
+            ins &= ~points_inside(self.state.skin_points["epiglottis"], self.lumen.epiglottis.faces, x, device=dev)
         out = int((~ins).sum())
         self.frame_goals.append((float(time), area, whole, under, out))
         recorder.set_value("airway", "velar_port_area_m2", float(area), time)
