@@ -37,6 +37,22 @@ def _tracker(P, F, **kw):
     return AreaFunctionTracker(F, len(P), centreline, n_planes=4, **kw)
 
 
+
+def _fd_area_columns(P, tr, cols, eps):
+    """Central differences of the sections' areas (planes, len(cols)) w.r.t. the flat coordinates ``cols`` of P."""
+    from warpskin.acoustics.area_jacobian import section_area_gradients
+
+    fd = None
+    for j, c in enumerate(cols):
+        for s in (1, -1):
+            Q = P.copy().ravel()
+            Q[c] += s * eps
+            Q = Q.reshape(-1, 3)
+            a = section_area_gradients(Q, tr, tr.update(Q))[0]
+            fd = np.zeros((len(a), len(cols))) if fd is None else fd
+            fd[:, j] += s * a / (2 * eps)
+    return fd
+
 def test_section_areas_are_the_regular_polygons_minus_the_island(wp):
     from warpskin.acoustics.area_jacobian import section_area_gradients
 
@@ -63,15 +79,7 @@ def test_area_jacobian_matches_central_differences(wp):
     D = D.toarray()
     cols = np.flatnonzero(np.abs(D).sum(axis=0) > 0)
     assert len(cols) > 100  # both tubes' cut edges, x, y and z of their ends
-    eps = 1e-7
-    fd = np.zeros((len(areas), len(cols)))
-    for j, c in enumerate(cols):
-        for s in (1, -1):
-            Q = P.copy().ravel()
-            Q[c] += s * eps
-            Q = Q.reshape(-1, 3)
-            a, _ = section_area_gradients(Q, tr, tr.update(Q))
-            fd[:, j] += s * a / (2 * eps)
+    fd = _fd_area_columns(P, tr, cols, 1e-7)
     np.testing.assert_allclose(D[:, cols], fd, atol=1e-9 * np.abs(fd).max(), rtol=1e-6)
     # the z components (the cut points slide along their edges) are not zero for skewed edges
     zc = cols[cols % 3 == 2]
@@ -216,12 +224,5 @@ def test_area_jacobian_on_the_airway_skin_matches_central_differences(wp, airway
     areas, D = section_area_gradients(P, tr, af)
     np.testing.assert_allclose(areas, af.areas, rtol=1e-4)  # float64 vs the float32 kernel
     cols = np.random.default_rng(0).choice(np.unique(D.indices), 60, replace=False)
-    eps = 1e-8
-    fd = np.zeros((len(areas), len(cols)))
-    for j, c in enumerate(cols):
-        for s in (1, -1):
-            Q = P.copy().ravel()
-            Q[c] += s * eps
-            Q = Q.reshape(-1, 3)
-            fd[:, j] += s * section_area_gradients(Q, tr, tr.update(Q))[0] / (2 * eps)
+    fd = _fd_area_columns(P, tr, cols, 1e-8)
     np.testing.assert_allclose(D[:, cols].toarray(), fd, atol=1e-7 * np.abs(fd).max(), rtol=1e-5)
